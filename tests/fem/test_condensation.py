@@ -11,7 +11,7 @@ from softtripod.fem.tripod import Tripod
 from softtripod.model.nominal import NominalModel
 from softtripod.simulation.fem_plant import FemTripodPlant
 
-U0 = np.radians([12.0, 12.0, 12.0])     # the working point (P_y about 15.7 mm, coarse)
+U0 = np.zeros(3)                        # the kit's rest pose (P_y about 32.7 mm, coarse)
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +53,7 @@ def test_static_gain_matches_the_nonlinear_fem(tripod, details):
         minus = static_equilibrium(model, tripod.fixed_nodes, tripod.fixed_positions(U0 - du),
                                    x0=details.x0)
         fd = (tripod.top_point(plus) - tripod.top_point(minus)) / (2 * h)
-        # measured 3e-6 relative on the bowl branch at 12 deg
+        # the condensed gain is the tangent of the static map
         np.testing.assert_allclose(details.static_gain[:, i], fd, atol=1e-4 * np.abs(fd).max())
     # and the nominal model's equilibrium reproduces it: -A_p^-1 B = S
     m = details.model
@@ -91,9 +91,10 @@ def test_default_operating_point_is_the_working_point(tripod, details):
     default = condense_details(tripod)
     np.testing.assert_allclose(default.u0, U0)
     np.testing.assert_allclose(default.static_gain, details.static_gain, rtol=1e-9)
-    assert 10.0 < default.P0[1] < 30.0                    # inside the paper's heights
-    # working direction: more angle on every arm brings P down (dP_y/du_i < 0)
-    assert np.all(default.static_gain[1] < 0.0)
+    assert 30.0 < default.P0[1] < 36.0                    # the rest pose's height
+    # u > 0 lifts each arm tip and raises P: about 0.13 mm per degree per arm (dP_y/du_i > 0)
+    assert np.all(0.1 < np.radians(1.0) * default.static_gain[1])
+    assert np.all(np.radians(1.0) * default.static_gain[1] < 0.2)
 
 
 def test_bad_inputs(tripod):

@@ -28,16 +28,27 @@ def test_markers_centroid_is_top_point_above_the_top_face():
 
 
 @pytest.mark.parametrize("arm", [0, 1, 2])
-def test_positive_angle_swings_the_arm_tip_inwards_and_lowers_the_leg_end(arm):
-    # the kit's working direction (model.frame): arm tip towards the centre and down
+def test_rest_pose_moves_the_servo_in_and_turns_the_arm_outwards(arm):
+    # SOFA's setupanimation: servo body 35 mm towards the centre, arm at angleIn = -1.4965 rad
     g = TripodGeometry()
-    R, c = g.arm_transform(arm, 0.2)
-    tip = g.clamp_centre(arm)
-    moved = c + R @ (tip - c)
-    assert (moved - tip) @ g.radial(arm) < -4.0      # inwards, ~ 25 mm * sin(0.2 rad)
-    assert moved[1] < tip[1]                         # and down
-    inner = g.leg_point(arm, 0.0)                    # clamp's inner edge on the top face
-    assert (c + R @ (inner - c))[1] < inner[1] - 2.0  # drops by ~ 15 mm/rad * 0.2 rad
+    R, c, moved = g.arm_transform(arm, 0.0)
+    assert np.hypot(*moved[[0, 2]]) == pytest.approx(25.0)
+    tip = moved + R @ (g.clamp_centre(arm) - c)
+    # the arm about horizontal (4.3 deg above), pointing outwards: tip at 25 + 24.93 mm radius
+    assert tip @ g.radial(arm) == pytest.approx(25.0 + 25.0 * np.sin(1.4965))
+    assert tip[1] == pytest.approx(-1.35 + 25.0 * np.cos(1.4965))
+    # the leg's clamped end, horizontal and pointing inwards when built, now points up
+    inner = g.leg_point(arm, 0.0) - np.array([0.0, 0.5 * g.thickness_mm, 0.0])
+    direction = R @ (-g.radial(arm))
+    assert direction[1] > 0.99
+    assert (moved + R @ (inner - c))[1] > tip[1]
+    # construction pose (assembly 0): nothing moves
+    R0, c0, moved0 = g.arm_transform(arm, 0.0, assembly=0.0)
+    np.testing.assert_allclose(R0, np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(moved0, c0)
+    # positive u lifts the arm tip towards the vertical (SOFA's sign, model.angles)
+    Ru, _, _ = g.arm_transform(arm, 0.3)
+    assert (moved + Ru @ (g.clamp_centre(arm) - c))[1] > tip[1] + 5.0
     # the rotation axis is tangential and horizontal
     assert abs(g.tangential(arm) @ g.radial(arm)) < 1e-12 and g.tangential(arm)[1] == 0.0
 
@@ -66,6 +77,8 @@ def test_clamp_mask_and_leg_points():
     ("clamp_size_mm", (45.0, 15.0), "'clamp_size_mm' parameter of TripodGeometry must have 3"),
     ("arm_tip_radius_mm", 40.0, "clamp box of TripodGeometry must cut the arm tip"),
     ("arm_length_mm", float("nan"), "must be finite"),
+    ("servo_inset_mm", 60.0, "'servo_inset_mm' parameter of TripodGeometry must be <"),
+    ("rest_angle_rad", 4.0, "'rest_angle_rad' parameter of TripodGeometry must be finite"),
 ])
 def test_bad_dimensions_are_rejected(field, value, match):
     with pytest.raises(ValueError, match=match):

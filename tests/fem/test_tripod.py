@@ -6,7 +6,9 @@ import pytest
 from softtripod.errors import ConfigError, NonFiniteError, ShapeError
 from softtripod.fem.geometry import rotation_about_axis
 from softtripod.fem.integrators import static_equilibrium
+from softtripod.fem.assembly import assemble
 from softtripod.fem.tripod import Tripod, kabsch
+from softtripod.model.angles import U_MAX_RAD, U_MIN_RAD
 from softtripod.simulation.disturbances import Push
 
 
@@ -47,9 +49,12 @@ def test_model_has_the_kit_mass_and_a_stiff_top_piece(tripod):
     assert not np.intersect1d(tripod.fixed_nodes, tripod.top_nodes).size
 
 
-def test_neutral_pose_fixed_positions_and_their_derivative(tripod):
-    np.testing.assert_allclose(tripod.fixed_positions(np.zeros(3)),
+def test_fixed_positions_and_their_derivative(tripod):
+    # the construction pose (assembly 0) is the mesh; the working pose moves every clamp
+    np.testing.assert_allclose(tripod.fixed_positions(np.zeros(3), assembly=0.0),
                                tripod.rest_positions[tripod.fixed_nodes], atol=1e-12)
+    moved = tripod.fixed_positions(np.zeros(3)) - tripod.rest_positions[tripod.fixed_nodes]
+    assert np.linalg.norm(moved, axis=1).min() > 10.0                   # mm
     u = np.array([0.3, -0.2, 0.5])
     J = tripod.fixed_velocity_per_rad(u)
     h = 1e-6
@@ -78,7 +83,7 @@ def test_markers_follow_the_top_piece(tripod):
 
 
 def test_top_piece_moves_rigidly(tripod):
-    x = _equilibrium(tripod, np.radians([25.0, 5.0, 12.0]))
+    x = _equilibrium(tripod, np.radians([25.0, -10.0, 5.0]))
     ref = tripod.rest_positions[tripod.top_nodes]
     R, t = kabsch(ref, x[tripod.top_nodes])
     assert np.abs(ref @ R.T + t - x[tripod.top_nodes]).max() < 0.1      # mm
@@ -86,10 +91,12 @@ def test_top_piece_moves_rigidly(tripod):
 
 
 def test_gravity_sag_converges_with_the_mesh():
+    # In the construction pose (flat, clamps as built): the plate's own sag under gravity.
     sags = []
     for level in ("coarse", "medium", "fine"):
         t = Tripod(level=level)
-        x = _equilibrium(t, np.zeros(3))
+        model = t.build_model()
+        x = static_equilibrium(model, t.fixed_nodes, t.fixed_positions(np.zeros(3), assembly=0.0))
         P = t.top_point(x)
         assert abs(P[0]) < 0.05 and abs(P[2]) < 0.05      # symmetric sag
         sags.append(t.geometry.top_point[1] - P[1])
@@ -99,44 +106,47 @@ def test_gravity_sag_converges_with_the_mesh():
     assert fine - medium < 0.6 * (medium - coarse)
 
 
+def test_assembly_reaches_the_same_pose_whatever_the_increments(tripod, tmp_path, monkeypatch):
+    few, many = assemble(tripod, increments=10), assemble(tripod, increments=60)
+    assert np.abs(few - many).max() < 1e-6                               # mm
+    # the cached pose is that pose, and is read back from disk unchanged
+    monkeypatch.setenv("SOFTTRIPOD_CACHE", str(tmp_path))
+    first = tripod.assembled_pose()
+    assert len(list(tmp_path.glob("tripod-pose-coarse-*.npz"))) == 1
+    np.testing.assert_allclose(first, few, atol=1e-6)
+    np.testing.assert_array_equal(tripod.assembled_pose(), first)
+    # the kit's rest pose: top flat and up at about 30 mm, leg ends folded down below it
+    P0 = tripod.top_point(first)
+    assert 30.0 < P0[1] < 36.0
+    clamps = first[tripod.fixed_nodes]
+    assert clamps[:, 1].max() < P0[1] - 10.0
+    with pytest.raises(ConfigError, match="'increments' parameter of assemble"):
+        assemble(tripod, increments=0)
+
+
+def test_equal_angles_keep_P_on_the_axis_and_move_it_up(tripod):
+    # over the whole range, monotonically: u > 0 lifts the arm tips and raises P
+    heights = []
+    for u in np.linspace(U_MIN_RAD, U_MAX_RAD, 7):
+        P = tripod.top_point(_equilibrium(tripod, np.full(3, u)))
+        assert np.hypot(P[0], P[2]) < 0.1                                 # mm
+        heights.append(P[1])
+    assert np.all(np.diff(heights) > 2.0)
+
+
 @pytest.mark.parametrize("arm", [0, 1, 2])
-def test_one_servo_lowers_P_and_moves_it_away_from_its_motor(tripod, arm):
-    # working direction: arm i's tip swings inwards, its leg is compressed and P comes down,
-    # pushed away from motor i (docs/fem.md, "Workspace")
+def test_one_servo_raises_P_and_moves_it_away_from_its_motor(tripod, arm):
+    # arm i's tip goes up: its leg end rises and pulls in, P rises and leans away from motor i
+    # (about 0.13 mm up and 0.23 mm sideways per degree, docs/fem.md "Workspace")
     P0 = tripod.top_point(_equilibrium(tripod, np.zeros(3)))
     u = np.zeros(3)
-    u[arm] = np.radians(15.0)
+    u[arm] = np.radians(5.0)
     d = tripod.top_point(_equilibrium(tripod, u)) - P0
-    assert d[1] < -3.0                                 # down
+    assert 0.4 < d[1] < 1.0
     horizontal = np.array([d[0], 0.0, d[2]])
-    assert np.linalg.norm(horizontal) > 1.0
+    assert 0.7 < np.linalg.norm(horizontal) < 1.8
     cosine = horizontal @ tripod.geometry.radial(arm) / np.linalg.norm(horizontal)
     assert cosine < -np.cos(np.radians(10.0))          # away from that motor's azimuth
-
-
-def test_equal_angles_bring_P_down_through_the_papers_heights(tripod):
-    # The range sweep of the kit's working direction: P_y falls monotonically from the flat
-    # pose; the paper's heights 10..30 mm lie within u = 3..18 deg (docs/fem.md, "Workspace").
-    model = tripod.build_model()
-    x = tripod.rest_positions.copy()
-    heights = []
-    for deg in range(0, 31, 3):
-        x = static_equilibrium(model, tripod.fixed_nodes,
-                               tripod.fixed_positions(np.radians([deg] * 3)), x0=x)
-        P = tripod.top_point(x)
-        assert np.hypot(P[0], P[2]) < 0.6                 # stays near the axis
-        heights.append(P[1])
-    heights = np.array(heights)
-    assert np.all(np.diff(heights) < -1.0)
-    assert heights[0] > 34.0 and heights[1] > 30.0        # u = 0 and 3 deg
-    assert heights[6] < 10.0                              # u = 18 deg
-    assert -5.0 < heights[-1] < 2.0                       # u = 30 deg: the top near the base
-    # outwards (outside the kit's range) P rises a little instead
-    P_out = tripod.top_point(_equilibrium(tripod, np.full(3, -0.1)))
-    assert P_out[1] > heights[0]
-    # static_pose's continuation lands on the same (bowl) branch as the 3-deg sweep above
-    at_12 = tripod.top_point(tripod.static_pose(np.radians([12.0] * 3)))
-    assert at_12[1] == pytest.approx(heights[4], abs=0.02)
 
 
 def test_static_pose_rejects_bad_arguments(tripod):
@@ -176,25 +186,24 @@ def test_bad_parameters_are_rejected():
         t.leg_region(0, 0.5)
 
 
-def test_horizontal_reach_at_20_mm_is_a_few_mm(tripod):
-    # docs/fem.md, "Workspace": at P_y = 20 mm with u in 0..30 deg, P moves at most ~3 mm
-    # sideways, far from the paper's 10 mm tracking amplitude. The two extreme poses along
-    # motor 1's azimuth found by `bench_fem_tripod.py --workspace`:
-    P0 = tripod.top_point(_equilibrium(tripod, np.radians([8.93] * 3)))
-    towards = tripod.top_point(_equilibrium(tripod, np.radians([1.2, 13.2, 13.2])))
-    away = tripod.top_point(_equilibrium(tripod, np.radians([28.9, 1.9, 1.9])))
-    radial = tripod.geometry.radial(0)
-    for P in (P0, towards, away):
-        assert P[1] == pytest.approx(20.0, abs=0.3)
-    assert 1.5 < (towards - P0) @ radial < 3.5          # towards motor 1: one arm less inward
-    assert -3.5 < (away - P0) @ radial < -1.5           # away: one arm more inward
+def test_differential_moves_reach_far_sideways(tripod):
+    # +-0.8 rad about the rest pose, one arm against the other two: more than 10 mm sideways
+    # (the paper's tracking amplitude) while P stays within a few mm of its height
+    P0 = tripod.top_point(_equilibrium(tripod, np.zeros(3)))
+    for sign in (1.0, -1.0):
+        P = tripod.top_point(_equilibrium(tripod, sign * np.array([0.8, -0.4, -0.4])))
+        assert sign * (P - P0) @ tripod.geometry.radial(0) < -10.0
+        assert abs(P[1] - P0[1]) < 8.0
 
 
-def test_static_pose_settles_anywhere_in_the_servo_models_range(tripod, rng):
-    # 0..60 deg on each arm in any combination (40 random poses all settled when measured; the
-    # increments are halved where Newton fails, e.g. on the way to (28.9, 1.9, 1.9) deg)
-    model = tripod.build_model()
-    flat = tripod.top_point(tripod.static_pose(np.zeros(3), model))
-    for u in np.radians(rng.uniform(0.0, 60.0, size=(5, 3))):
-        P = tripod.top_point(tripod.static_pose(u, model))
-        assert np.all(np.isfinite(P)) and P[1] < flat[1]
+def test_static_pose_settles_anywhere_in_the_range_without_inverted_elements(tripod, rng):
+    # the corners of the range box and random poses inside it (static_equilibrium refuses
+    # inverted elements, so a settled pose has none); every element keeps a positive volume
+    corners = np.array(np.meshgrid(*[[U_MIN_RAD, U_MAX_RAD]] * 3)).reshape(3, -1).T
+    poses = np.vstack([corners, rng.uniform(U_MIN_RAD, U_MAX_RAD, size=(4, 3))])
+    tet_mesh = tripod.mesh.tet_mesh()
+    for u in poses:
+        x = tripod.static_pose(u)
+        P = tripod.top_point(x)
+        assert np.all(np.isfinite(P))
+        assert tet_mesh.volumes(x).min() > 0.0

@@ -12,7 +12,9 @@ from softtripod.simulation.plant import Plant
 from softtripod.simulation.references import StepReference
 from softtripod.simulation.runner import run_closed_loop
 
-U0 = np.radians([12.0, 12.0, 12.0])     # the working point (P_y about 15.7 mm, coarse)
+from softtripod.model.angles import U_MAX_RAD, U_MIN_RAD
+
+U0 = np.zeros(3)                        # the kit's rest pose (P_y about 32.7 mm, coarse)
 
 
 @pytest.fixture(autouse=True)
@@ -56,13 +58,12 @@ def test_internal_steps_split_the_call():
 
 
 @pytest.mark.slow
-def test_servo_model_range_in_0p3_s_stays_stable():
-    # 0 -> 60 deg (the servo model's default range, the kit's working direction) in 0.3 s on all
-    # arms, hold, and back: the plate is compressed into the bowl, the top goes below the base
-    # plane (which the FEM does not model, docs/fem.md) and comes back.
+def test_whole_servo_range_in_0p3_s_stays_stable():
+    # From the lower limit (arms 30 deg below horizontal) to the upper one (arms near vertical)
+    # in 0.3 s on all arms, hold, and back: P rises by about 48 mm and comes back.
     plant = FemTripodPlant()
-    lo, hi = 0.0, np.radians(60.0)
-    P_flat = plant.reset(np.full(3, lo))
+    lo, hi = U_MIN_RAD, U_MAX_RAD
+    P_low = plant.reset(np.full(3, lo))
     for k in range(1, 31):
         P = plant.step(np.full(3, lo + (hi - lo) * k / 30), 0.01)
         assert np.all(np.isfinite(P))
@@ -70,13 +71,13 @@ def test_servo_model_range_in_0p3_s_stays_stable():
         P = plant.step(np.full(3, hi), 0.01)
     assert np.abs(plant.velocities()).max() < 5.0       # mm/s: it has come to rest
     static = FemTripodPlant().reset(np.full(3, hi))
-    np.testing.assert_allclose(P, static, atol=0.3)     # the same (bowl) equilibrium
-    assert P[1] < P_flat[1] - 40.0
-    for _ in range(30):                                 # back to the flat pose in 0.3 s
+    np.testing.assert_allclose(P, static, atol=0.3)     # the same equilibrium
+    assert P[1] > P_low[1] + 40.0
+    for _ in range(30):                                 # back to the lower limit in 0.3 s
         P = plant.step(np.full(3, lo), 0.01)
     for _ in range(40):
         P = plant.step(np.full(3, lo), 0.01)
-    np.testing.assert_allclose(P, P_flat, atol=0.3)
+    np.testing.assert_allclose(P, P_low, atol=0.3)
 
 
 def test_push_moves_P_during_the_window_only():
@@ -85,9 +86,8 @@ def test_push_moves_P_during_the_window_only():
     P0 = plant.reset(U0)
     trace = [plant.step(U0, 0.01) for _ in range(40)]
     during = trace[18]                                  # t = 0.19 s
-    assert during[1] < P0[1] - 0.12                     # 0.5 N presses P down ~0.19 mm
-    assert during[0] > P0[0] + 0.12                     # and moves it ~0.24 mm towards leg 1 (+x)
-    np.testing.assert_allclose(trace[-1], P0, atol=0.05)  # released at 0.2 s: back by 0.4 s
+    assert during[1] < P0[1] - 0.06                     # 0.5 N presses P down ~0.11 mm
+    np.testing.assert_allclose(trace[-1], P0, atol=0.01)  # released at 0.2 s: back by 0.4 s
 
 
 def test_added_mass_lowers_P_from_its_start():
@@ -101,10 +101,10 @@ def test_added_mass_lowers_P_from_its_start():
     for _ in range(40):
         P = plant.step(U0, 0.01)
     assert plant.model.total_mass() == pytest.approx(mass0 + 0.01)
-    # 10 g on leg 2 at 12 deg: P ~0.1 mm down, ~0.08 mm sideways (the bowl is stiff vertically)
-    assert P[1] < P0[1] - 0.06 and np.linalg.norm(P - P0) > 0.1
+    # 10 g on leg 2 near the top: P ~0.08 mm down (the stretched legs are stiff)
+    assert P[1] < P0[1] - 0.04 and np.linalg.norm(P - P0) > 0.05
     glued = FemTripodPlant(disturbances=[AddedMass(mass_kg=0.01, leg=2, position=0.8)])
-    np.testing.assert_allclose(glued.reset(U0), P, atol=0.02)  # same rest as glued from t = 0
+    np.testing.assert_allclose(glued.reset(U0), P, atol=0.01)  # same rest as glued from t = 0
 
 
 def test_build_from_a_scenario_table():
@@ -129,7 +129,7 @@ def test_newmark_integrator_runs_and_agrees_at_rest():
     np.testing.assert_allclose(a.reset(U0), b.reset(U0), atol=1e-9)
     for _ in range(5):
         P = a.step(U0 + 0.02, 0.01)
-    assert np.all(np.isfinite(P)) and P[1] < a.reset(U0)[1] - 0.5   # more inwards: P down
+    assert np.all(np.isfinite(P)) and P[1] > a.reset(U0)[1] + 0.3   # arms up: P up
 
 
 def test_bad_step_arguments_lose_nothing():

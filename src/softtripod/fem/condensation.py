@@ -46,8 +46,8 @@ from ..model.nominal import NominalModel
 from .tripod import Tripod
 __all__ = ["Condensation", "condense", "condense_details", "DEFAULT_OPERATING_POINT_RAD"]
 
-#: Default operating arm angles of the condensation, rad: 12 deg on all arms, the working point.
-DEFAULT_OPERATING_POINT_RAD = np.radians([12.0, 12.0, 12.0])
+#: Default operating servo angles of the condensation, rad: the kit's rest pose (u = 0).
+DEFAULT_OPERATING_POINT_RAD = np.zeros(3)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,7 +131,6 @@ def condense_details(plant_or_tripod, u0=None) -> Condensation:
           else as_vector(u0, "u0", "condense", size=3))
     model = tripod.build_model()
     fixed = tripod.fixed_nodes
-    # Continuation in the angle, as the plant's reset (the bowl branch, not the dome).
     x0 = tripod.static_pose(u0, model)
     n = model.n_dofs
     free = free_dofs(model.n_nodes, fixed)

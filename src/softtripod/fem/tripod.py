@@ -3,11 +3,14 @@
 This module says what the robot *is* (the paper's model (1)/(11): M q'' + D q' + K(q) = H u +
 H_F F_d); :mod:`softtripod.simulation.fem_plant` says how it is solved in time.
 
-- **Actuation.** Servo i turns its arm about its tangential axis by u_i (rad from the neutral pose,
-  positive in the kit's working direction: the arm tip swings towards the centre and P comes down);
-  the silicone inside clamp box i follows the arm rigidly, so those nodes are Dirichlet nodes of
-  the integrator with positions ``c_i + R(u_i) (X - c_i)`` (:meth:`Tripod.fixed_positions`). In
-  (1) this prescribed motion is the term H^T(q) u.
+- **Assembly and actuation.** The mesh is drawn flat, in SOFA's construction pose; the kit works
+  in the assembled pose (:mod:`softtripod.fem.geometry`): servo bodies 35 mm further in, arms at
+  SOFA's rest angle, reached once by the simulated assembly of :mod:`softtripod.fem.assembly` and
+  cached. Servo i then turns its arm about its tangential axis by u_i (rad from that rest pose,
+  SOFA's sign: positive lifts the arm tip and raises P, :mod:`softtripod.model.angles`); the
+  silicone inside clamp box i follows the arm rigidly, so those nodes are Dirichlet nodes of the
+  integrator with positions ``c'_i + R(rest + u_i) (X - c_i)`` (:meth:`Tripod.fixed_positions`).
+  In (1) this prescribed motion is the term H^T(q) u.
 - **Top piece.** The printed part around the hole is modelled as a stiff material on its elements
   (``top_piece_young_kPa``, 100 x the silicone by default) rather than as a kinematic constraint:
   the FEM core's integrators take only Dirichlet constraints, a stiff region needs nothing more,
@@ -47,13 +50,10 @@ __all__ = ["Tripod", "kabsch", "LAWS", "CONTINUATION_RAD"]
 #: Constitutive laws accepted by :class:`Tripod`.
 LAWS = ("corotational", "neo-hookean")
 
-#: Largest angle increment (rad, about 2.9 deg) per static continuation step of
-#: :meth:`Tripod.static_pose`. Pushing the legs in compresses the flat plate, which then has two
-#: stable equilibria: the bowl (P down, the kit's pose) and a dome (P up). A Newton solve that
-#: jumps from the flat pose to 12 deg in one go lands on the dome (P_y 40.3 instead of 15.7 mm);
-#: from 14 deg on, 0.25 rad increments find no equilibrium at all. 0.1 rad was enough for equal
-#: angles (0..120 deg); asymmetric poses may need less, which the halving provides.
-CONTINUATION_RAD = 0.05
+#: Largest angle increment (rad, about 5.7 deg) per static continuation step of
+#: :meth:`Tripod.static_pose`, halved where Newton fails. In the working pose the legs are
+#: stretched and the equilibrium is unique; the increments only keep Newton's start close.
+CONTINUATION_RAD = 0.1
 
 
 @njit(cache=True)
@@ -195,6 +195,7 @@ class Tripod:
             self._arm_K.append(np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]],
                                          [-a[1], a[0], 0.0]]))
         self._arm_K2 = [K @ K for K in self._arm_K]
+        self._arm_inwards = [-g.servo_inset_mm * g.radial(k) for k in range(3)]
         self._regions: dict[tuple[int, float], np.ndarray] = {}
 
     @property
@@ -204,8 +205,21 @@ class Tripod:
 
     @property
     def rest_positions(self) -> np.ndarray:
-        """Node positions in the neutral (flat, unloaded) pose, mm, shape (N, 3)."""
+        """Node positions of the construction pose (flat, stress-free: the mesh), mm, shape (N, 3)."""
         return self.mesh.nodes
+
+    def material_key(self) -> dict:
+        """The parameters the static poses depend on, as a plain dict (keys the pose cache)."""
+        return {"law": self.law, "young_kPa": self.young_kPa, "poisson": self.poisson,
+                "mass_kg": self.mass_kg, "top_piece_young_kPa": self.top_piece_young_kPa}
+
+    def assembled_pose(self, use_cache: bool = True) -> np.ndarray:
+        """Node positions (N, 3), mm, of the assembled kit at rest (u = 0), under gravity; cached.
+
+        See :func:`softtripod.fem.assembly.assembled_pose`.
+        """
+        from .assembly import assembled_pose
+        return assembled_pose(self, use_cache=use_cache)
 
     # --- FEM model ----------------------------------------------------------------------------
     def element_young_kPa(self) -> np.ndarray:
@@ -236,14 +250,24 @@ class Tripod:
     def _rotation(self, k: int, angle: float) -> np.ndarray:
         return np.eye(3) + math.sin(angle) * self._arm_K[k] + (1.0 - math.cos(angle)) * self._arm_K2[k]
 
-    def fixed_positions(self, u) -> np.ndarray:
+    def fixed_positions(self, u, assembly: float = 1.0) -> np.ndarray:
         """Positions of the clamped nodes at servo angles ``u`` (rad, (3,)), mm, shape (k, 3).
 
         Row order is that of :attr:`fixed_nodes` (arm 1's clamp, then arm 2's, then arm 3's).
-        Each clamp node X moves to c + R(u_i) (X - c) (:meth:`TripodGeometry.arm_transform`).
+        Each clamp node X moves to c' + R (X - c) (:meth:`TripodGeometry.arm_transform`).
+
+        Parameters
+        ----------
+        u : array_like, shape (3,)
+            Servo angles, rad from the rest pose (:mod:`softtripod.model.angles`).
+        assembly : float
+            1 (default) in the working pose; in [0, 1) the way there from the construction pose
+            (0), as :func:`softtripod.fem.assembly.assemble` uses it.
         """
         u = self._angles(u)
-        return np.concatenate([self._arm_centre[k] + self._arm_offset[k] @ self._rotation(k, u[k]).T
+        rest = assembly * self.geometry.rest_angle_rad
+        return np.concatenate([self._arm_centre[k] + assembly * self._arm_inwards[k]
+                               + self._arm_offset[k] @ self._rotation(k, rest + u[k]).T
                                for k in range(3)])
 
     def fixed_velocity_per_rad(self, u) -> np.ndarray:
@@ -252,7 +276,7 @@ class Tripod:
         out = np.zeros((3, self.fixed_nodes.size, 3))
         start = 0
         for k in range(3):
-            R, c = self.geometry.arm_transform(k, float(u[k]))
+            R, c, _ = self.geometry.arm_transform(k, float(u[k]))
             n = self._arm_ref[k].shape[0]
             axis = self.geometry.tangential(k)
             out[k, start:start + n] = np.cross(axis, (self._arm_ref[k] - c) @ R.T)
@@ -260,17 +284,17 @@ class Tripod:
         return out
 
     def static_pose(self, u, model=None, increment_rad: float = CONTINUATION_RAD) -> np.ndarray:
-        """Static equilibrium under gravity at arm angles ``u`` (rad), reached by continuation.
+        """Static equilibrium under gravity at servo angles ``u`` (rad), reached by continuation.
 
-        The angles go from the neutral pose to ``u`` in increments of at most ``increment_rad``
-        (halved, up to 6 times, where Newton fails), each equilibrium starting from the previous
-        one, so that the legs buckle the way gravity and the clamps' rotation take them (the
-        bowl, P down; see :data:`CONTINUATION_RAD`).
+        From the assembled rest pose (:meth:`assembled_pose`, re-equilibrated with ``model`` when
+        one is given, e.g. with added masses) the angles go to ``u`` in increments of at most
+        ``increment_rad`` (halved, up to 6 times, where Newton fails), each equilibrium starting
+        from the previous one.
 
         Parameters
         ----------
         u : array_like, shape (3,)
-            Arm angles, rad (positive: the kit's working direction).
+            Servo angles, rad from the rest pose.
         model : FemModel, optional
             The model to use (e.g. with added masses); default :meth:`build_model`.
         increment_rad : float
@@ -290,14 +314,16 @@ class Tripod:
         from .integrators import static_equilibrium
         u = self._angles(u)
         increment = check_positive(increment_rad, "increment_rad", "Tripod.static_pose")
-        model = self.build_model() if model is None else model
+        x = self.assembled_pose()
+        if model is None:
+            model = self.build_model()
+        else:
+            x = static_equilibrium(model, self.fixed_nodes, self.fixed_positions(np.zeros(3)), x0=x)
         largest = float(np.max(np.abs(u)))
-        x = self.rest_positions.copy()
         if largest == 0.0:
-            return static_equilibrium(model, self.fixed_nodes, self.fixed_positions(u), x0=x)
+            return x
         # Fraction s of the way to u; an increment Newton cannot take is halved (up to 6 times)
-        # and grows back after each success. Asymmetric poses need it: (28.9, 1.9, 1.9) deg fails
-        # in 2.6 deg increments and passes in 1.45 deg ones.
+        # and grows back after each success.
         full = min(1.0, increment / largest)
         ds, s = full, 0.0
         while s < 1.0:

@@ -1,7 +1,7 @@
 """The FEM tripod as a :class:`~softtripod.simulation.plant.Plant`: the default simulated robot.
 
-Servo angles u (rad from the neutral pose, positive in the kit's working direction: arm tip towards
-the centre, P comes down; :mod:`softtripod.model.frame`) drive the clamped nodes of
+Servo angles u (rad from the assembled kit's rest pose, SOFA's sign: positive lifts the arm tip and
+raises P; :mod:`softtripod.model.angles`) drive the clamped nodes of
 :class:`~softtripod.fem.tripod.Tripod` (Dirichlet nodes); the FEM core's implicit integrator
 advances the paper's model (11), M q'' + D q' + K(q) = H^T u + H_F F_d, in internal steps of
 ``internal_dt_s``; the output is P, the centroid of the three markers on the rigid top piece.
@@ -206,9 +206,10 @@ class FemTripodPlant(Plant):
 
     # --- Plant interface ----------------------------------------------------------------------
     def reset(self, u0=None) -> np.ndarray:
-        """Settle at static equilibrium under gravity with arm angles ``u0`` (rad, default 0); t = 0.
+        """Settle at static equilibrium under gravity with servo angles ``u0`` (rad, default 0); t = 0.
 
-        The equilibrium is reached by continuation in the angle (:meth:`Tripod.static_pose`).
+        ``u0 = 0`` is the kit's rest pose (:meth:`Tripod.assembled_pose`, cached); other angles
+        are reached from it by continuation (:meth:`Tripod.static_pose`).
 
         Returns
         -------
@@ -229,8 +230,6 @@ class FemTripodPlant(Plant):
             if isinstance(d, AddedMass) and d.active(0.0):
                 model.add_nodal_mass(tripod.leg_region(d.leg, d.position), d.mass_kg)
                 added[i] = True
-        # Continuation in the angle: u0 is reached through intermediate equilibria, which keeps
-        # the compressed plate on the bowl branch (P down), not the dome (Tripod.static_pose).
         x = tripod.static_pose(u0, model)
         # Only now, with the equilibrium found, is the previous state replaced (a failed reset
         # leaves the plant as it was).
