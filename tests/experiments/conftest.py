@@ -87,7 +87,7 @@ def write_plan(directory, controllers=None):
              "zone3": ("step", None, 1.0), "push": ("hold", "push", 1.2), "mass": ("hold", "mass", 1.5),
              "tracking": ("paper", None, 2.0)}
     controllers = controllers or ["proposed", "pid"]
-    lines = ['description = "tiny"\n', '[identification]\nscenario = "step_y.toml"\nexcitation = "tripod"\n'
+    lines = ['description = "tiny"\n', '[identification]\nscenario = "step_y.toml"\nexcitation = "kit"\n'
              'method = "savgol"\ncontroller_model = "identified"\n',
              '[pid_tuning]\nexperiment = "step_y"\nmax_evaluations = 4\n',
              '[quick]\nexcitation_duration_s = 3.0\nmax_evaluations = 4\n'

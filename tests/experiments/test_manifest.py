@@ -39,7 +39,7 @@ def test_tiny_plan_loads(plan):
 
 
 @pytest.mark.parametrize("old, new, match", [
-    ('excitation = "tripod"', 'excitation = "chirp"', "identification.*excitation"),
+    ('excitation = "kit"', 'excitation = "chirp"', "identification.*excitation"),
     ('max_evaluations = 4\n\n[quick]', 'max_evaluations = 4\ncolour = 1\n\n[quick]', "unknown key 'pid_tuning.colour'"),
     ('durations_s = { step_y = 0.8 }', 'durations_s = { step_z = 0.8 }', "unknown experiment 'step_z'"),
     ('step_y = ["proposed"]', 'step_y = ["lqr"]', "unknown controller 'lqr'"),

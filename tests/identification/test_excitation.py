@@ -41,14 +41,14 @@ def test_player_is_open_loop_and_needs_reset():
     np.testing.assert_allclose(u, EXCITATIONS["paper"].evaluate(2.0))
 
 
-def test_multisine_tripod_signal_sums_its_components_around_the_centre():
-    signal = EXCITATIONS["tripod"]
+def test_multisine_kit_signal_sums_its_components_around_the_centre():
+    signal = EXCITATIONS["kit"]
     t = np.array([0.0, 0.37, 4.2])
     omegas = np.asarray(signal.omegas_rad_s)
-    expected = 8.0 + 2.5 * np.sin(t[:, None, None] * omegas).sum(axis=-1)
+    expected = 5.0 + 4.0 * np.sin(t[:, None, None] * omegas).sum(axis=-1)
     np.testing.assert_allclose(signal.degrees(t), expected)
     lo, hi = signal.range_deg
-    assert (lo, hi) == (0.5, 15.5)
+    assert (lo, hi) == (-7.0, 17.0)
     dense = signal.degrees(np.linspace(0.0, 10.0, 5001))
     assert lo <= dense.min() and dense.max() <= hi
 

@@ -49,20 +49,25 @@ class IdentificationSpec:
     controller_model : str
         The nominal model given to every controller: "identified" (as the paper), "paper" or
         "fem-condensed".
+    compare_excitations : list of str
+        Other excitations identified the same way for the report's comparison only (default the
+        paper's input as printed).
     """
 
     scenario: str
-    excitation: str = "tripod"
+    excitation: str = "kit"
     method: str = "homd"
     skip_s: float = 0.5
     holdout_fraction: float = 0.3
     controller_model: str = "identified"
+    compare_excitations: list[str] = dataclasses.field(default_factory=lambda: ["paper"])
 
     def __post_init__(self):
         from ..identification import DERIVATIVE_METHODS, EXCITATIONS
 
-        if self.excitation not in EXCITATIONS:
-            raise ValueError(f"'excitation' must be one of {', '.join(EXCITATIONS)}; got {self.excitation!r}")
+        for name in (self.excitation, *self.compare_excitations):
+            if name not in EXCITATIONS:
+                raise ValueError(f"'excitation' must be one of {', '.join(EXCITATIONS)}; got {name!r}")
         if self.method not in DERIVATIVE_METHODS:
             raise ValueError(f"'method' must be one of {', '.join(DERIVATIVE_METHODS)}; got {self.method!r}")
         if self.controller_model not in ("identified", "paper", "fem-condensed"):

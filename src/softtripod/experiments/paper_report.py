@@ -98,8 +98,14 @@ def _identification_blocks(rep) -> list:
                 ["residual d mean (mm/s^2)", *(fmt(v) for v in fit.residual["mean_mm_s2"])],
                 ["residual d max (mm/s^2)", *(fmt(v) for v in fit.residual["max_abs_mm_s2"])]]),
               ("p", f"cond(B) = {fmt(fit.condition_B)}; regressor condition number "
-                    f"{fmt(fit.regressor_condition)}; {fit.n_train} samples fitted, {fit.n_test} held out."),
-              ("h", 3, "Identified, FEM-condensed and printed models")]
+                    f"{fmt(fit.regressor_condition)}; {fit.n_train} samples fitted, {fit.n_test} held out.")]
+    if ident.alternatives:
+        rows = [[f"'{sig.name}' (used)", *(fmt(v) for v in fit.r2_test), fmt(fit.condition_B)]]
+        rows += [[f"'{name}'", *(fmt(v) for v in alt.r2_test), fmt(alt.condition_B)]
+                 for name, alt in ident.alternatives.items()]
+        blocks += [("p", "The same identification with other excitations (their models are not used):"),
+                   ("table", ["excitation", "R^2 of P'' held out, x", "y", "z", "cond(B)"], rows)]
+    blocks.append(("h", 3, "Identified, FEM-condensed and printed models"))
     rows = []
     for label, s in ident.comparison.items():
         rows.append([label, fmt(s["max_pole_real_1_s"]), fmt(s["slowest_pole_abs_1_s"]),

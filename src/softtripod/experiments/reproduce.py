@@ -112,6 +112,9 @@ class IdentificationOutcome:
         The input that was played.
     operating_point_rad : ndarray, shape (3,)
         Angles at which the FEM model was condensed (the excitation's centre), rad.
+    alternatives : dict
+        Excitation name -> IdentificationResult of the manifest's ``compare_excitations``
+        (identified the same way, for the report; their models are not used).
     """
 
     result: object
@@ -120,6 +123,7 @@ class IdentificationOutcome:
     log_path: Path
     excitation: object
     operating_point_rad: np.ndarray
+    alternatives: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
@@ -293,26 +297,35 @@ def run_identification(manifest: Manifest, out_dir: Path, quick: bool) -> Identi
 
     spec = manifest.identification
     mode = manifest.mode(quick)
-    signal = named_excitation(spec.excitation, mode.excitation_duration_s)
     data = load_toml(manifest.path(spec.scenario))
     data["plant"] = _merge(data.get("plant", {}), mode.plant)
     data["name"] = "identification"
     scenario = Scenario.from_dict(data, base_dir=manifest.path(spec.scenario).parent)
-    u0 = signal.evaluate(0.0)
-    lo, hi = scenario.servo.range_rad
-    if np.any(np.deg2rad(signal.range_deg[0]) < lo) or np.any(np.deg2rad(signal.range_deg[1]) > hi):
-        raise ConfigError(f"identification: the excitation {signal.name!r} spans {signal.range_deg} "
-                          f"degrees, outside the servo range")
-    plant = scenario.build_plant()
-    P0 = plant.reset(u0)
-    record = run_closed_loop(plant, ExcitationPlayer(signal), ConstantReference(P0), signal.duration_s,
-                             servo=scenario.servo, mocap=scenario.sensor_config(), dt_s=scenario.run.dt_s,
-                             u0=u0, u_feedback="replica")
+
+    def excite(name: str, log_path: Path):
+        signal = named_excitation(name, mode.excitation_duration_s)
+        u0 = signal.evaluate(0.0)
+        lo, hi = scenario.servo.range_rad
+        if (np.any(np.deg2rad(signal.range_deg[0]) < lo)
+                or np.any(np.deg2rad(signal.range_deg[1]) > hi)):
+            raise ConfigError(f"identification: the excitation {signal.name!r} spans "
+                              f"{signal.range_deg} degrees, outside the servo range")
+        plant = scenario.build_plant()
+        P0 = plant.reset(u0)
+        record = run_closed_loop(plant, ExcitationPlayer(signal), ConstantReference(P0),
+                                 signal.duration_s, servo=scenario.servo,
+                                 mocap=scenario.sensor_config(), dt_s=scenario.run.dt_s, u0=u0,
+                                 u_feedback="replica")
+        record.to_csv(log_path)
+        log = read_log(log_path)
+        result = identify(log.t, log.P, log.u, method=spec.method, skip_s=spec.skip_s,
+                          holdout_fraction=spec.holdout_fraction)
+        return signal, log, result
+
     log_path = out_dir / "excitation.csv"
-    record.to_csv(log_path)
-    log = read_log(log_path)
-    result = identify(log.t, log.P, log.u, method=spec.method, skip_s=spec.skip_s,
-                      holdout_fraction=spec.holdout_fraction)
+    signal, log, result = excite(spec.excitation, log_path)
+    alternatives = {name: excite(name, out_dir / f"excitation_{name}.csv")[2]
+                    for name in spec.compare_excitations if name != spec.excitation}
     model_path = out_dir / "model_identified.toml"
     result.save(model_path)
     models = {"identified": result.model, "paper": NominalModel.paper()}
@@ -331,7 +344,8 @@ def run_identification(manifest: Manifest, out_dir: Path, quick: bool) -> Identi
     D = estimate_derivatives(log.t, log.P, spec.method)
     keep = log.t >= log.t[0] + spec.skip_s
     comparison = compare_models(models, "identified", D[keep], log.u[keep])
-    return IdentificationOutcome(result, comparison, model_path, log_path, signal, centre)
+    return IdentificationOutcome(result, comparison, model_path, log_path, signal, centre,
+                                 alternatives)
 
 
 def _controller_model(manifest: Manifest, ident: IdentificationOutcome, out_dir: Path):

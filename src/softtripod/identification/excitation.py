@@ -104,19 +104,19 @@ class ExcitationSignal:
         return float((base - spread).min()), float((base + spread).max())
 
 
-#: Named excitation signals. "paper" is Section VII-B-1's input as printed (read in degrees).
-#: "paper-fast" keeps its amplitudes and offsets with the frequencies multiplied by 10. "tripod" is
-#: the paper's construction (offsets plus sines, 10 s) adapted to the simulated kit: centred at 8
-#: degrees (the middle of the heights the experiments visit, P_y about 12-33 mm) with three sines of
-#: 2.5 degrees per motor between 2 and 36 rad/s, so that the fast dynamics are excited and the 27
-#: unknowns of the least squares are determined (one sine per motor gives only 6 equations per axis
-#: for 9 unknowns). See docs/experiments.md.
+#: Named excitation signals. "paper" is Section VII-B-1's input as printed, read in degrees about
+#: the kit's rest pose (u from 10 to 52 degrees, inside the kit's range). "paper-fast" keeps its
+#: amplitudes and offsets with the frequencies multiplied by 10. "kit" is the paper's construction
+#: (offsets plus sines, 10 s) adapted to the kit's dynamics: centred at 5 degrees (the middle of the
+#: angles the experiments visit) with three sines of 4 degrees per motor between 2 and 36 rad/s, so
+#: that the fast dynamics are excited and the 27 unknowns of the least squares are determined (one
+#: slow sine per motor gives only 6 equations per axis for 9 unknowns). See docs/experiments.md.
 EXCITATIONS = {
     "paper": ExcitationSignal(),
     "paper-fast": ExcitationSignal(omegas_rad_s=(1.5, 1.0, 8.5), name="paper-fast"),
-    "tripod": ExcitationSignal(scale_deg=2.5, offsets=(0.0, 0.0, 0.0),
-                               omegas_rad_s=((2.1, 9.7, 27.3), (3.3, 12.9, 31.1), (4.7, 16.1, 35.9)),
-                               centre_deg=(8.0, 8.0, 8.0), name="tripod"),
+    "kit": ExcitationSignal(scale_deg=4.0, offsets=(0.0, 0.0, 0.0),
+                            omegas_rad_s=((2.1, 9.7, 27.3), (3.3, 12.9, 31.1), (4.7, 16.1, 35.9)),
+                            centre_deg=(5.0, 5.0, 5.0), name="kit"),
 }
 
 
@@ -126,7 +126,7 @@ def named_excitation(name: str, duration_s: float | None = None) -> ExcitationSi
     Parameters
     ----------
     name : str
-        "paper", "paper-fast" or "tripod".
+        "paper", "paper-fast" or "kit".
     duration_s : float, optional
         Replace the signal's duration, s.
     """
