@@ -40,7 +40,9 @@ REGION_TOP_PIECE = 1
 #: Clamp of arm i (0, 1, 2) has tag REGION_CLAMP + i.
 REGION_CLAMP = 2
 
-_FORMAT_VERSION = 3
+# 4: the plan is meshed on one sixth and replicated by the plate's symmetries (was: whole plan).
+_FORMAT_VERSION = 4
+_SECTOR_RAD = math.pi / 3.0   # the sixth of the plan that gmsh meshes: azimuths 0 to 60 deg
 _COUNT_TOLERANCE = 0.08
 _GMSH_LOCK = threading.Lock()
 
@@ -196,13 +198,20 @@ def _restore_python_sigpipe() -> None:
 
 def generate_tripod_mesh(geometry: TripodGeometry, mesh_size_mm: float, layers: int = 2,
                          level: str = "custom") -> TripodMesh:
-    """Mesh the tripod plate with gmsh: size ``mesh_size_mm`` in plan, ``layers`` through it; no cache.
+    """Mesh the tripod plate: size ``mesh_size_mm`` in plan, ``layers`` through it; no cache.
 
-    The plan (a triangulation of the star, conforming to the top piece and the clamps) is extruded
-    through the thickness in ``layers`` structured layers of tetrahedra. For a 5 mm plate in
-    bending this is far more accurate per node than an unstructured mesh of the same node count:
-    linear tetrahedra lock in bending, and with one or two elements through the thickness the
-    gravity sag of P comes out at half its converged value (docs/fem_convergence.md).
+    gmsh triangulates one sixth of the plan (azimuths 0 to 60 degrees: half of arm 1's leg, a
+    sixth of the hub), which the six symmetries of the plate (rotations by 120 degrees about the
+    y axis, mirrors through each arm's centreline) replicate over the whole star; nodes on the two
+    cut lines are shared with the neighbouring copies. The plan triangulation is therefore exactly
+    invariant under the plate's symmetry group, node set, connectivity and regions (clamp k maps to
+    clamp k + 1 under the rotation by +120 degrees of azimuth). It is then extruded through the
+    thickness in ``layers`` structured layers of tetrahedra, each prism split into three along
+    diagonals chosen by a symmetry-invariant rule, so the tetrahedral mesh keeps the symmetry.
+    For a 5 mm plate in bending, layers are far more accurate per node than an unstructured mesh
+    of the same node count: linear tetrahedra lock in bending, and with one or two elements
+    through the thickness the gravity sag of P comes out at half its converged value
+    (docs/fem_convergence.md).
 
     Parameters
     ----------
@@ -232,40 +241,40 @@ def generate_tripod_mesh(geometry: TripodGeometry, mesh_size_mm: float, layers: 
         try:
             gmsh.option.setNumber("General.Terminal", 0)
             gmsh.model.add("softtripod-tripod")
-            volumes = _build_plate(gmsh, geometry, int(layers))
+            cap = _cap(geometry, mesh_size_mm)
+            surfaces = _build_sector(gmsh, geometry, cap)
+            # OpenCASCADE's boolean operations leave sizes on the points they create (about 5 mm
+            # here, from the construction wedge): the option's size applies everywhere instead.
+            gmsh.model.mesh.setSize(gmsh.model.getEntities(0), mesh_size_mm)
             gmsh.option.setNumber("Mesh.MeshSizeMax", mesh_size_mm)
             gmsh.option.setNumber("Mesh.MeshSizeMin", 0.2 * mesh_size_mm)
             gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
             gmsh.option.setNumber("Mesh.MinimumCirclePoints", 6)
             gmsh.option.setNumber("Mesh.Algorithm", 6)
-            gmsh.model.mesh.generate(3)
+            gmsh.model.mesh.generate(2)
             node_tags, coords, _ = gmsh.model.mesh.getNodes()
             index = np.full(int(node_tags.max()) + 1, -1, dtype=np.int64)
             index[node_tags.astype(np.int64)] = np.arange(node_tags.size)
-            drawn = coords.reshape(-1, 3)
-            tets, regions = [], []
-            for tag, region in volumes:
-                types, _, conn = gmsh.model.mesh.getElements(3, tag)
+            drawn = coords.reshape(-1, 3)[:, :2].copy()
+            triangles, regions = [], []
+            for tag, region in surfaces:
+                types, _, conn = gmsh.model.mesh.getElements(2, tag)
                 for etype, c in zip(types, conn):
-                    if etype != 4:  # 4-node tetrahedra only (first order)
+                    if etype != 2:  # 3-node triangles only (first order)
                         continue
-                    t = index[c.astype(np.int64)].reshape(-1, 4)
-                    tets.append(t)
+                    t = index[c.astype(np.int64)].reshape(-1, 3)
+                    triangles.append(t)
                     regions.append(np.full(t.shape[0], region, dtype=np.int64))
         finally:
             gmsh.model.remove()
             if owns:
                 gmsh.finalize()
             _restore_python_sigpipe()
-    if not tets:
-        raise ConfigError("gmsh produced no tetrahedra for the tripod geometry")
-    tets = np.concatenate(tets)
-    region = np.concatenate(regions)
-    used, inverse = np.unique(tets, return_inverse=True)
-    # Drawing frame (plan x, plan y, extrusion z) -> robot frame: X = x, Y = bottom + z, Z = -y.
-    d = drawn[used]
-    nodes = np.ascontiguousarray(np.column_stack([d[:, 0], geometry.bottom_y_mm + d[:, 2], -d[:, 1]]))
-    tets = inverse.reshape(-1, 4).astype(np.int64)
+    if not triangles:
+        raise ConfigError("gmsh produced no triangles for the tripod geometry")
+    plan, tris, tri_region, label = _replicate_sector(drawn, np.concatenate(triangles),
+                                                     np.concatenate(regions), cap)
+    nodes, tets, region = _extrude(plan, tris, tri_region, label, geometry, int(layers))
     mesh = TripodMesh(nodes=nodes, tets=tets, region=region, level=level,
                       mesh_size_mm=float(mesh_size_mm))
     flip = mesh.volumes() < 0
@@ -276,56 +285,190 @@ def generate_tripod_mesh(geometry: TripodGeometry, mesh_size_mm: float, layers: 
     return mesh
 
 
-def _build_plate(gmsh, g: TripodGeometry, layers: int) -> list[tuple[int, int]]:
-    """Build the fragmented, extruded plate in the current gmsh model; return [(volume, region)].
+def _cap(g: TripodGeometry, mesh_size_mm: float) -> dict | None:
+    """The corner triangle of the sixth where a short hub arc meets the 60-degree line, if any.
 
-    Drawn in a plane whose (x, y) are the robot's (x, -z), extruded along the drawing's z (the
-    robot's y): a robot azimuth phi (from +x towards +z) is the angle -phi in the drawing.
+    Between two arms the hub disc shows as an arc (7.2 deg, 1.13 mm with the kit's dimensions)
+    that the 60-degree symmetry line halves. Left to gmsh, the 0.56 mm half-arc would be one
+    boundary edge of a triangle whose other edges are a mesh size long (a sliver, 8 deg at the
+    coarse level). Where the half-arc is shorter than half the mesh size, the sixth is cut along
+    a segment A-C instead (C the corner of arm and arc, A on the 60-degree line inside the hub) and
+    the piece is one fixed triangle C-M-A, M the arc's point on the line, with a right angle at
+    M and 30 deg at A: with its mirror image the pair stands on the arc where the whole mesh
+    had its one chord. Returns the points C, M, A (robot (x, z), mm), or None.
+    """
+    half, radius = 0.5 * g.arm_width_mm, g.hub_radius_mm
+    c, s = math.cos(_SECTOR_RAD), math.sin(_SECTOR_RAD)
+    if radius * s <= half:   # the arms meet before the hub shows between them: no arc
+        return None
+    corner = np.array([math.sqrt(radius ** 2 - half ** 2), half])
+    span = _SECTOR_RAD - math.atan2(corner[1], corner[0])    # the half-arc's angle
+    if radius * span >= 0.5 * mesh_size_mm:
+        return None
+    chord = 2.0 * radius * math.sin(0.5 * span)
+    depth = math.sqrt(3.0) * chord
+    if radius - depth <= g.top_piece_radius_mm + depth:
+        return None
+    u = np.array([c, s])
+    return {"C": corner, "M": radius * u, "A": (radius - depth) * u, "depth": depth}
+
+
+def _build_sector(gmsh, g: TripodGeometry, cap: dict | None = None) -> list[tuple[int, int]]:
+    """Build the plate's sixth (azimuths 0..60 deg), fragmented; return [(surface, region)].
+
+    Drawn in gmsh's (x, y) plane as the robot's (x, z): a drawing angle is the robot's azimuth
+    (from +x towards +z). Arm 1 (clamp 0) lies along +x; the sixth is bounded by its centreline
+    (azimuth 0) and the line between arms 1 and 2 (azimuth 60 deg, through the hub). With a
+    ``cap`` (:func:`_cap`), the corner beyond the segment A-C is cut off.
     """
     occ = gmsh.model.occ
-    arms = []
-    for k in range(3):
-        r = occ.addRectangle(0.0, -0.5 * g.arm_width_mm, 0.0, g.arm_tip_radius_mm, g.arm_width_mm)
-        occ.rotate([(2, r)], 0, 0, 0, 0, 0, 1, -2.0 * math.pi * k / 3.0)
-        arms.append((2, r))
+    far = 4.0 * (g.arm_tip_radius_mm + g.arm_width_mm + g.hub_radius_mm)
+    c, s = math.cos(_SECTOR_RAD), math.sin(_SECTOR_RAD)
+    corners = [(0.0, 0.0), (far, 0.0), (far, far * s / c)]  # the wedge 0 <= azimuth <= 60 deg
+    points = [occ.addPoint(x, y, 0.0) for x, y in corners]
+    lines = [occ.addLine(points[i], points[(i + 1) % 3]) for i in range(3)]
+    wedge = occ.addPlaneSurface([occ.addCurveLoop(lines)])
+    arm = occ.addRectangle(0.0, -0.5 * g.arm_width_mm, 0.0, g.arm_tip_radius_mm, g.arm_width_mm)
     hub = occ.addDisk(0, 0, 0, g.hub_radius_mm, g.hub_radius_mm)
-    star, _ = occ.fuse(arms, [(2, hub)])
+    star, _ = occ.fuse([(2, arm)], [(2, hub)])
+    sector, _ = occ.intersect(star, [(2, wedge)])
     hole = occ.addDisk(0, 0, 0, g.hole_radius_mm, g.hole_radius_mm)
-    plate, _ = occ.cut(star, [(2, hole)])
+    plate, _ = occ.cut(sector, [(2, hole)])
+    if cap is not None:   # cut off the corner beyond A-C: a quadrilateral A, C, C out, M out
+        out = 1.0 + 2.0 * cap["depth"] / g.hub_radius_mm
+        quad = [cap["A"], cap["C"], out * cap["C"], out * cap["M"]]
+        pts = [occ.addPoint(float(x), float(y), 0.0) for x, y in quad]
+        loop = occ.addCurveLoop([occ.addLine(pts[i], pts[(i + 1) % 4]) for i in range(4)])
+        plate, _ = occ.cut(plate, [(2, occ.addPlaneSurface([loop]))])
     # The clamp boxes span the whole thickness (checked below), so they cut the plan.
     ct, cv, cr = g.clamp_size_mm
     box_y = (g.clamp_centre(0)[1] - 0.5 * cv, g.clamp_centre(0)[1] + 0.5 * cv)
     if not (box_y[0] <= g.bottom_y_mm and box_y[1] >= g.top_y_mm):
         raise ConfigError(f"The clamp box (y from {box_y[0]:.3g} to {box_y[1]:.3g} mm) must span "
                           f"the plate's thickness ({g.bottom_y_mm:.3g} to {g.top_y_mm:.3g} mm)")
-    tools = [(2, occ.addDisk(0, 0, 0, g.top_piece_radius_mm, g.top_piece_radius_mm))]
-    for k in range(3):
-        box = occ.addRectangle(g.servo_radius_mm - 0.5 * cr, -0.5 * ct, 0.0, cr, ct)
-        occ.rotate([(2, box)], 0, 0, 0, 0, 0, 1, -2.0 * math.pi * k / 3.0)
-        tools.append((2, box))
+    tools = [(2, occ.addDisk(0, 0, 0, g.top_piece_radius_mm, g.top_piece_radius_mm)),
+             (2, occ.addRectangle(g.servo_radius_mm - 0.5 * cr, -0.5 * ct, 0.0, cr, ct))]
     _, out_map = occ.fragment(plate, tools)
     plate_parts = {tag for dim, tag in out_map[0] if dim == 2}
     tool_only = {tag for m in out_map[1:] for dim, tag in m if dim == 2} - plate_parts
     occ.remove([(2, t) for t in sorted(tool_only)], recursive=True)
     occ.synchronize()
 
-    regions = {}
+    surfaces = []
     for tag in sorted(plate_parts):
-        c = np.array(occ.getCenterOfMass(2, tag))
+        com = np.array(occ.getCenterOfMass(2, tag))
         xmin, ymin, _, xmax, ymax, _ = occ.getBoundingBox(2, tag)
-        # The silicone's centre of mass is also at the axis: the top piece is told by its extent.
+        # The top piece is told by its extent (the silicone's also starts at the hole).
         reach = max(abs(xmin), abs(xmax), abs(ymin), abs(ymax))
         if reach <= g.top_piece_radius_mm * (1.0 + 1e-6) + 1e-6:
-            regions[tag] = REGION_TOP_PIECE
+            surfaces.append((tag, REGION_TOP_PIECE))
             continue
-        regions[tag] = REGION_SILICONE
-        centre = np.array([[c[0], g.bottom_y_mm + 0.5 * g.thickness_mm, -c[1]]])
-        for k in range(3):
-            if g.in_clamp(centre, k)[0]:
-                regions[tag] = REGION_CLAMP + k
-    volumes = []
-    for tag in sorted(plate_parts):
-        ext = occ.extrude([(2, tag)], 0, 0, g.thickness_mm, numElements=[layers])
-        volumes += [(t, regions[tag]) for d, t in ext if d == 3]
-    occ.synchronize()
-    return volumes
+        centre = np.array([[com[0], g.bottom_y_mm + 0.5 * g.thickness_mm, com[1]]])
+        surfaces.append((tag, REGION_CLAMP if g.in_clamp(centre, 0)[0] else REGION_SILICONE))
+    return surfaces
+
+
+def _replicate_sector(xy: np.ndarray, tris: np.ndarray, tri_region: np.ndarray,
+                      cap: dict | None = None):
+    """The whole plan from the triangulated sixth by the plate's six symmetries.
+
+    Image (k, m) of a point p of the sixth is rho^k mu^m p, with rho the rotation by +120 deg of
+    azimuth (arm k -> k + 1) and mu the mirror through arm 1's centreline (azimuth 0). Nodes on
+    the centreline are fixed by mu, so (k, 1) is (k, 0) there; nodes on the 60-deg line are fixed
+    by rho mu, so (k, 1) is (k - 1, 0) there. Each node of the whole plan is numbered once.
+
+    Returns the plan nodes (n, 2) in the robot's (x, z), the triangles (t, 3) and their regions,
+    and each plan node's label: the index of its representative in the sixth, the same for all
+    its images (no edge joins two nodes of the same label: the sixth is a strict fundamental
+    domain of the group).
+    """
+    n = xy.shape[0]
+    used = np.unique(tris)
+    if used.size != n:  # gmsh's nodes on geometry points only (none expected): drop them
+        keep = np.full(n, -1, dtype=np.int64)
+        keep[used] = np.arange(used.size)
+        xy, tris, n = xy[used], keep[tris], used.size
+    if cap is not None:   # the corner triangle C-M-A (silicone) of :func:`_cap`
+        scale = float(np.abs(xy).max())
+        ends = []
+        for name in ("C", "A"):
+            d = np.hypot(*(xy - cap[name]).T)
+            if d.min() > 1e-6 * scale:
+                raise ConfigError(f"gmsh's mesh of the tripod has no node at the cap's point {name}")
+            ends.append(int(np.argmin(d)))
+        xy = np.vstack([xy, cap["M"]])
+        tris = np.vstack([tris, [ends[0], n, ends[1]]])
+        tri_region = np.append(tri_region, REGION_SILICONE)
+        n += 1
+    c, s = math.cos(_SECTOR_RAD), math.sin(_SECTOR_RAD)
+    r = np.hypot(xy[:, 0], xy[:, 1])
+    tol = 1e-9 * max(1.0, float(r.max()))
+    on_centre = np.abs(xy[:, 1]) <= tol                       # azimuth 0
+    on_cut = np.abs(xy[:, 1] * c - xy[:, 0] * s) <= tol       # azimuth 60 deg
+    if np.any(on_centre & on_cut) or np.any(r <= tol):
+        raise ConfigError("The tripod's plan mesh has a node on the axis (the hole must be open)")
+    # Put the nodes on the symmetry lines exactly on them, so that images coincide exactly.
+    xy = xy.copy()
+    xy[on_centre, 1] = 0.0
+    proj = xy[on_cut] @ np.array([c, s])
+    xy[on_cut] = proj[:, None] * np.array([c, s])
+    # Global index of (node i, image k, m); -1 until numbered.
+    gid = np.full((n, 3, 2), -1, dtype=np.int64)
+    count = 0
+    for k in range(3):
+        for m in range(2):
+            own = np.ones(n, dtype=bool)
+            if m == 1:
+                own &= ~on_centre & ~on_cut
+            gid[own, k, m] = count + np.arange(int(own.sum()))
+            count += int(own.sum())
+    for k in range(3):
+        gid[on_centre, k, 1] = gid[on_centre, k, 0]
+        gid[on_cut, k, 1] = gid[on_cut, (k - 1) % 3, 0]
+    plan = np.empty((count, 2))
+    label = np.empty(count, dtype=np.int64)
+    out_tris, out_region = [], []
+    mirror = np.array([[1.0, 0.0], [0.0, -1.0]])
+    for k in range(3):
+        phi = 2.0 * math.pi * k / 3.0
+        rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
+        for m in range(2):
+            T = rot @ mirror if m else rot
+            own = np.arange(n) if m == 0 else np.flatnonzero(~on_centre & ~on_cut)
+            plan[gid[own, k, m]] = xy[own] @ T.T
+            label[gid[own, k, m]] = own
+            out_tris.append(gid[tris, k, m])
+            reg = tri_region.copy()
+            reg[tri_region == REGION_CLAMP] = REGION_CLAMP + k
+            out_region.append(reg)
+    return plan, np.concatenate(out_tris), np.concatenate(out_region), label
+
+
+def _extrude(plan: np.ndarray, tris: np.ndarray, tri_region: np.ndarray, label: np.ndarray,
+             g: TripodGeometry, layers: int):
+    """Extrude the plan through the thickness in ``layers`` layers of prisms, 3 tetrahedra each.
+
+    Node j * n + i is plan node i at height bottom + j t / layers. A prism's side faces are cut
+    along the diagonal from the lower end of the lower-labelled vertex to the upper end of the
+    other: the rule depends only on the edge, so neighbouring prisms agree, and on labels that the
+    symmetries keep, so the tetrahedra are mapped onto themselves too.
+    """
+    n = plan.shape[0]
+    heights = g.bottom_y_mm + g.thickness_mm * np.arange(layers + 1) / layers
+    heights[-1] = g.top_y_mm
+    nodes = np.empty(((layers + 1) * n, 3))
+    for j, y in enumerate(heights):
+        nodes[j * n:(j + 1) * n] = np.column_stack([plan[:, 0], np.full(n, y), plan[:, 1]])
+    order = np.argsort(label[tris], axis=1, kind="stable")
+    a, b, c = (np.take_along_axis(tris, order, axis=1)[:, i] for i in range(3))
+    if np.any(label[a] == label[b]) or np.any(label[b] == label[c]):
+        raise ConfigError("The tripod's plan mesh joins two images of one node")
+    tets = []
+    for j in range(layers):
+        lo, hi = j * n, (j + 1) * n
+        tets += [np.column_stack([a + lo, b + lo, c + lo, c + hi]),
+                 np.column_stack([a + lo, b + lo, b + hi, c + hi]),
+                 np.column_stack([a + lo, a + hi, b + hi, c + hi])]
+    tets = np.concatenate(tets)
+    region = np.tile(tri_region, 3 * layers)
+    return np.ascontiguousarray(nodes), tets.astype(np.int64), region
