@@ -139,6 +139,20 @@ def test_equal_angles_bring_P_down_through_the_papers_heights(tripod):
     assert at_12[1] == pytest.approx(heights[4], abs=0.02)
 
 
+def test_equal_angles_keep_P_on_the_axis_and_one_arm_keeps_it_in_its_plane(tripod):
+    # The mesh has the plate's symmetries (fem/meshing.py): with three equal angles P stays on
+    # the y axis to round-off (0.29 mm off it at 0.2 rad with the former, unsymmetric mesh),
+    # and with one arm moved, in the vertical plane of that arm's azimuth (the mirror).
+    P = tripod.top_point(tripod.static_pose([0.2, 0.2, 0.2]))
+    assert np.hypot(P[0], P[2]) < 1e-6                                # mm
+    for arm in (0, 1):
+        u = np.zeros(3)
+        u[arm] = 0.2
+        P = tripod.top_point(tripod.static_pose(u))
+        assert abs(P @ tripod.geometry.tangential(arm)) < 1e-6        # mm
+        assert P @ tripod.geometry.radial(arm) < -1.0                 # pushed away from motor
+
+
 def test_static_pose_rejects_bad_arguments(tripod):
     with pytest.raises(ValueError, match="'increment_rad' parameter of Tripod.static_pose must be > 0"):
         tripod.static_pose(np.zeros(3), increment_rad=0.0)

@@ -1,13 +1,19 @@
 """Tetrahedral meshes of the tripod with gmsh, at three levels, cached on disk.
 
-The plan of the plate of :class:`~softtripod.fem.geometry.TripodGeometry` is built with gmsh's
-OpenCASCADE kernel, fragmented by the top-piece disc and the three clamp boxes so that element
-regions (silicone, printed top piece, clamp of each arm) follow conforming interfaces, triangulated
-by gmsh and extruded through the thickness in structured layers of tetrahedra (2, 3 and 4 layers). The mesh size is
-searched so that the node count lands near the level's target (about 250, 800 and 1500 nodes, as
-SOFA's 235, 781 and 1455-node tripod meshes). Meshes are cached as ``.npz`` files keyed by a hash of
-the geometry, the level and the gmsh version, in ``$SOFTTRIPOD_CACHE`` or the user cache directory,
-so a second start costs milliseconds.
+The plate of :class:`~softtripod.fem.geometry.TripodGeometry` has the symmetries of an equilateral
+triangle: rotations by 120 degrees about the y axis and mirrors through each arm's centreline. Its
+mesh has them too, exactly, so that equal servo angles keep the top point P on the axis (to
+round-off) as the physics does; a triangulation of the whole plan put P 0.12-0.40 mm off the axis
+on the coarse mesh. gmsh's OpenCASCADE kernel draws one sixth of the plan (azimuths 0 to 60
+degrees: half of arm 1 and a sixth of the hub, minus the hole), fragmented by the top-piece disc
+and the clamp box so that element regions (silicone, printed top piece, clamp of each arm) follow
+conforming interfaces, and triangulates it. The six symmetries replicate that triangulation over
+the star, sharing the nodes on the two cut lines, and the plan is extruded through the thickness
+in structured layers of tetrahedra (2, 3 and 4 layers) by a prism split that the symmetries keep.
+The mesh size is searched so that the node count lands near the level's target (about 250, 800
+and 1500 nodes, as SOFA's 235, 781 and 1455-node tripod meshes). Meshes are cached as ``.npz``
+files keyed by a hash of the geometry, the level, the gmsh version and the mesh format, in
+``$SOFTTRIPOD_CACHE`` or the user cache directory, so a second start costs milliseconds.
 """
 
 from __future__ import annotations
