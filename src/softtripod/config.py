@@ -17,6 +17,7 @@ import types
 from pathlib import Path
 from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
+from ._io import atomic_write, read_text
 from .errors import ConfigError
 
 __all__ = ["from_dict", "to_dict", "load_toml", "dumps_toml", "save_toml"]
@@ -162,18 +163,22 @@ def to_dict(obj: Any) -> Any:
 
 
 def load_toml(path: str | Path) -> dict:
-    """Parse a TOML file; a missing file or a syntax error becomes a ConfigError naming the file.
+    """Parse a TOML file; any failure becomes a one-line ConfigError naming the file.
 
     Parameters
     ----------
     path : str or Path
+
+    Raises
+    ------
+    ConfigError
+        ``"PATH: cannot read: REASON"`` (missing, a directory, unreadable, binary, not UTF-8) or
+        ``"PATH: invalid TOML: ..."``.
     """
     path = Path(path)
+    text = read_text(path, ConfigError)
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{path}: no such file") from exc
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from exc
 
@@ -218,9 +223,13 @@ def dumps_toml(data: dict, _prefix: str = "") -> str:
 
 
 def save_toml(data: dict, path: str | Path) -> None:
-    """Write ``data`` (see :func:`dumps_toml`) to ``path`` atomically: a crash never leaves half a file."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(dumps_toml(data))
-    tmp.replace(path)
+    """Write ``data`` (see :func:`dumps_toml`) to ``path`` atomically: a crash never leaves half a file.
 
+    Raises
+    ------
+    OutputError
+        The file cannot be written (the message names it); an existing file is left as it was.
+    """
+    text = dumps_toml(data)   # before opening anything: a value TOML cannot hold raises here
+    with atomic_write(path) as fh:
+        fh.write(text)

@@ -11,6 +11,8 @@ __all__ = [
     "NonFiniteError",
     "ConfigError",
     "DataFileError",
+    "OutputError",
+    "ResourceLimitError",
     "SingularMatrixError",
     "UnstableGainsError",
     "NotResetError",
@@ -39,6 +41,14 @@ class ConfigError(SofttripodError, ValueError):
 
 class DataFileError(SofttripodError, ValueError):
     """A CSV or log file cannot be read; the message names the file and line."""
+
+
+class OutputError(SofttripodError, OSError):
+    """An output file or directory cannot be written; the message names the path and the reason."""
+
+
+class ResourceLimitError(SofttripodError, ValueError):
+    """A run would need more memory or time steps than the stated limit (see the message)."""
 
 
 class SingularMatrixError(SofttripodError, ValueError):
