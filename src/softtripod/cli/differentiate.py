@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_write, check_output_file, read_text
 from ..errors import ConfigError, DataFileError
 from ..estimation import SCHEMES, build_differentiator, differentiate
 
@@ -79,16 +81,15 @@ def read_signal_csv(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     Raises
     ------
     DataFileError
-        Missing file or header, ragged rows, non-numeric or NaN cells, non-increasing time; the
-        message names the file and line.
+        A file that cannot be read as UTF-8 text (missing, a directory, unreadable, binary),
+        a missing header, ragged rows, non-numeric or NaN cells, fewer than 2 rows or
+        non-increasing time; the message names the file and line.
     """
+    text = read_text(path, DataFileError)
     try:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as exc:
-        raise DataFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise DataFileError(f"{path}: not a text CSV file: {exc}") from exc
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise DataFileError(f"{path}: not a CSV file: {exc}") from exc
     numbered = [(i + 1, [c.strip() for c in row]) for i, row in enumerate(rows)
                 if row and any(c.strip() for c in row)]
     if not numbered:
@@ -123,6 +124,9 @@ def read_signal_csv(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
                                 f"row's {float(data[k - 1, 0])!r} (t must increase)")
     if data.shape[0] == 0:
         raise DataFileError(f"{path}: no data rows after the header")
+    if data.shape[0] < 2:
+        # one sample has no time step: a differentiator needs at least two
+        raise DataFileError(f"{path}: 1 data row; at least 2 rows (two sample times) are needed")
     return names, data[:, 0], data[:, 1:]
 
 
@@ -142,8 +146,8 @@ def write_derivatives_csv(path: Path, names: list[str], t: np.ndarray, estimates
 
     Raises
     ------
-    DataFileError
-        The file cannot be written.
+    OutputError
+        The file cannot be written (an existing one is then left as it was).
     """
     order = estimates.shape[1] - 1
     header = ["t"]
@@ -151,14 +155,9 @@ def write_derivatives_csv(path: Path, names: list[str], t: np.ndarray, estimates
         header += [name] + [f"{name}_d{i}" for i in range(1, order + 1)]
     # (N, order+1, channels) -> (N, channels, order+1) so that each channel's columns are adjacent
     table = np.column_stack((t, estimates.transpose(0, 2, 1).reshape(t.size, -1)))
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "w", newline="") as fh:
-            fh.write(",".join(header) + "\n")
-            np.savetxt(fh, table, delimiter=",", fmt="%.17g")
-        tmp.replace(path)
-    except OSError as exc:
-        raise DataFileError(f"{path}: cannot write: {exc.strerror or exc}") from exc
+    with atomic_write(path, newline="") as fh:
+        fh.write(",".join(header) + "\n")
+        np.savetxt(fh, table, delimiter=",", fmt="%.17g")
 
 
 def _initial_derivatives(values, order: int, names: list[str]):
@@ -199,13 +198,14 @@ def run(args: argparse.Namespace) -> int:
         0 on success (errors raise :class:`~softtripod.errors.SofttripodError` subclasses, which
         the main turns into a one-line message and exit code 1).
     """
+    check_output_file(args.out)
     names, t, Y = read_signal_csv(args.input)
     table = {"method": args.method, "order": args.order, "scheme": args.scheme}
     for key in ("L", "alpha", "epsilon", "scale", "lambdas"):
         value = getattr(args, key)
         if value is not None:
             table[key] = list(value) if key == "lambdas" else value
-    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    dt = float(np.median(np.diff(t)))
     differentiator = build_differentiator(table, dt, path="command-line options")
     estimates = differentiate(differentiator, Y, t,
                               _initial_derivatives(args.initial_derivatives, args.order, names))

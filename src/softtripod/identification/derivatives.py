@@ -37,7 +37,7 @@ def _check_time(t: np.ndarray, owner: str) -> np.ndarray:
     if np.any(np.diff(t) <= 0):
         k = int(np.argmax(np.diff(t) <= 0))
         raise ValueError(f"The 't' parameter of {owner} must be strictly increasing; "
-                         f"got t[{k + 1}] = {t[k + 1]!r} after t[{k}] = {t[k]!r}")
+                         f"got t[{k + 1}] = {float(t[k + 1])!r} after t[{k}] = {float(t[k])!r}")
     return t
 
 
@@ -103,8 +103,8 @@ def estimate_derivatives(t, P, method: str = "homd", differentiator: dict | None
     differentiator : dict, optional
         Extra keys of the differentiator's TOML table (``softtripod.estimation.DifferentiatorConfig``
         fields such as ``scheme``, ``L``, ``alpha``, ``epsilon``; for "savgol": ``window_s``,
-        ``polyorder``), merged over :data:`DEFAULT_SETTINGS`. ``order`` is fixed to 2 (P'' is
-        needed).
+        ``polyorder``), merged over :data:`DEFAULT_SETTINGS`. ``order``, when given, must be 2
+        (P'' is needed) and ``method``, when given, must equal ``method``.
 
     Returns
     -------
@@ -118,6 +118,15 @@ def estimate_derivatives(t, P, method: str = "homd", differentiator: dict | None
     t = _check_time(t, owner)
     P = as_array(P, "P", owner, (t.size, None))
     table = {**DEFAULT_SETTINGS[method], **(differentiator or {})}
+    # Keys that could only be ignored are refused: silently overriding them would hide a mistake.
+    given_order = table.pop("order", 2)
+    if isinstance(given_order, bool) or given_order != 2:
+        raise ValueError(f"The 'differentiator' parameter of {owner} must have order = 2 (P'' is "
+                         f"needed); got order = {given_order!r}")
+    given_method = table.pop("method", method)
+    if given_method != method:
+        raise ValueError(f"The 'differentiator' parameter of {owner} has method = "
+                         f"{given_method!r}, which conflicts with method = {method!r}")
     if method == "savgol":
         unknown = sorted(set(table) - {"window_s", "polyorder"})
         if unknown:
@@ -126,7 +135,6 @@ def estimate_derivatives(t, P, method: str = "homd", differentiator: dict | None
         return savgol_derivatives(t, P, **table)
     from ..estimation import build_differentiator
 
-    table.pop("method", None)
     table["method"] = method
     table["order"] = 2
     dt = float(np.median(np.diff(t)))

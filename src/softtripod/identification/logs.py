@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
+from .._io import read_text
 from ..errors import DataFileError
 
 __all__ = ["IdentificationLog", "read_log", "write_log"]
@@ -77,17 +79,17 @@ def read_log(path: str | Path) -> IdentificationLog:
     Raises
     ------
     DataFileError
-        Missing file, missing columns, non-numeric cells, too few rows or non-increasing time; the
-        message names the file and the line.
+        A file that cannot be read as UTF-8 text (missing, a directory, unreadable, binary),
+        missing columns, non-numeric cells, too few rows or non-increasing time; the message
+        names the file and the line.
     """
     path = Path(path)
+    text = read_text(path, DataFileError)
     try:
-        with path.open(newline="") as fh:
-            rows = list(csv.reader(line for line in fh if not line.startswith("#")))
-    except FileNotFoundError as exc:
-        raise DataFileError(f"{path}: no such file") from exc
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise DataFileError(f"{path}: cannot be read: {exc}") from exc
+        rows = list(csv.reader(line for line in io.StringIO(text, newline="")
+                               if not line.startswith("#")))
+    except csv.Error as exc:
+        raise DataFileError(f"{path}: not a CSV file: {exc}") from exc
     if not rows:
         raise DataFileError(f"{path}: empty file (a header line is needed)")
     header = rows[0]
@@ -119,7 +121,7 @@ def read_log(path: str | Path) -> IdentificationLog:
     bad = np.flatnonzero(np.diff(arr[:, 0]) <= 0)
     if bad.size:
         raise DataFileError(f"{path}:{lines[bad[0] + 1]}: time must increase strictly; got "
-                            f"{arr[bad[0] + 1, 0]!r} after {arr[bad[0], 0]!r}")
+                            f"{float(arr[bad[0] + 1, 0])!r} after {float(arr[bad[0], 0])!r}")
     u = arr[:, 4:7]
     if u_cols[1] == "_deg":
         u = np.deg2rad(u)
