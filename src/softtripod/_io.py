@@ -165,15 +165,17 @@ def _dir_problem(directory: Path, create: bool) -> str | None:
     return None
 
 
-def check_output_file(path: str | Path, option: str = "--out") -> Path:
+def check_output_file(path: str | Path, option: str = "--out", create_parent: bool = False) -> Path:
     """Check that ``path`` can be written (its directory exists and is writable; not a directory).
 
     Parameters
     ----------
     path : str or Path
-        The output file (its directory is not created).
+        The output file.
     option : str
         The command-line option named in the message.
+    create_parent : bool
+        The writer creates missing directories: accept a parent that can be created.
 
     Returns
     -------
@@ -187,7 +189,7 @@ def check_output_file(path: str | Path, option: str = "--out") -> Path:
     path = Path(path)
     if path.is_dir():
         raise OutputError(f"{option} {path}: is a directory")
-    problem = _dir_problem(path.parent, create=False)
+    problem = _dir_problem(path.parent, create=create_parent)
     if problem:
         raise OutputError(f"{option} {path}: {problem}")
     return path

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import check_output_file
 from ..errors import ConfigError
 
 __all__ = ["add_parser", "run", "WORKING_POINT_DEG"]
@@ -70,13 +71,17 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--time must be >= 0 s; got {args.time!r}")
     if not (np.isfinite(args.fps) and args.fps > 0):
         raise ConfigError(f"--fps must be > 0; got {args.fps!r}")
+    # before the FEM plant is built (seconds) and the log read; the file is written atomically
+    check_output_file(args.out, create_parent=True)
+    log = None
+    if args.log is not None:
+        from ..identification.logs import read_log
+        log = read_log(args.log)
     plant = FemTripodPlant(FemPlantConfig(mesh=args.mesh))
     tripod = plant.tripod
     animate = suffix in ANIMATION_SUFFIXES
 
-    if args.log is not None:
-        from ..identification.logs import read_log
-        log = read_log(args.log)
+    if log is not None:
         t, u = log.t, log.u
         if not animate and args.time is not None:
             keep = t <= t[0] + args.time + 1e-12

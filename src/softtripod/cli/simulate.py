@@ -1,7 +1,10 @@
 """``softtripod simulate SCENARIO.toml --out DIR``: run one scenario in closed loop.
 
 Writes ``DIR/log.csv`` (the run's record, units in the header), ``DIR/metrics.json`` (the metrics
-and the run's facts) and ``DIR/*.png`` (P against the reference, errors, servo angles, d-hat).
+and the run's facts) and ``DIR/*.png`` (P against the reference, errors, servo angles, d-hat),
+each atomically. Before running, the run's time steps and memory are estimated from the scenario
+and a run over the limits (:data:`~softtripod.simulation.runner.MAX_TIME_STEPS`,
+:data:`~softtripod.simulation.runner.MAX_RUN_BYTES`) is refused unless ``--force`` is given.
 """
 
 from __future__ import annotations
@@ -10,7 +13,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..errors import ConfigError
+from .._io import atomic_path, atomic_write, check_output_dir
+from ..errors import ConfigError, ResourceLimitError
 
 __all__ = ["add_parser", "run"]
 
@@ -31,6 +35,9 @@ def add_parser(subparsers) -> None:
                         help="override run.duration_s (s)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     parser.add_argument("--progress", action="store_true", help="show a progress bar (stderr)")
+    parser.add_argument("--force", action="store_true",
+                        help="run even when the estimate exceeds the limits (1e7 time steps, "
+                             "2 GiB of memory; docs/simulation.md)")
     parser.set_defaults(func=run)
 
 
@@ -53,7 +60,7 @@ def run(args) -> int:
     Parameters
     ----------
     args : argparse.Namespace
-        ``scenario``, ``out``, ``duration``, ``no_plots``, ``progress``.
+        ``scenario``, ``out``, ``duration``, ``no_plots``, ``progress``, ``force``.
 
     Returns
     -------
@@ -62,13 +69,22 @@ def run(args) -> int:
     """
     import dataclasses
 
-    from ..experiments.scenario import load_scenario, run_scenario, scenario_metrics
+    import math
 
+    from ..experiments.scenario import estimate_scenario, load_scenario, run_scenario, scenario_metrics
+
+    check_output_dir(args.out)
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
-        if not args.duration > 0:
+        if not (math.isfinite(args.duration) and args.duration > 0):
             raise ConfigError(f"--duration must be > 0 (s); got {args.duration!r}")
         scenario.run = dataclasses.replace(scenario.run, duration_s=float(args.duration))
+    estimate = estimate_scenario(scenario)
+    if not args.force:
+        try:
+            estimate.check(hint="; --force runs it anyway")
+        except ResourceLimitError as exc:
+            raise ResourceLimitError(f"{args.scenario}: {exc}") from exc
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -87,9 +103,10 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    result.to_csv(args.out / "log.csv")
+    with atomic_path(args.out / "log.csv") as tmp:
+        result.to_csv(tmp)
     metrics = scenario_metrics(result)
-    with (args.out / "metrics.json").open("w") as fh:
+    with atomic_write(args.out / "metrics.json") as fh:
         json.dump({"scenario": scenario.name, "metrics": metrics, "run": _json_meta(result.meta)},
                   fh, indent=2, allow_nan=False)
         fh.write("\n")

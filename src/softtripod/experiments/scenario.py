@@ -24,6 +24,7 @@ Tables (every key is checked strictly; an error names the dotted key)::
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any, Callable, Literal
 
@@ -37,12 +38,13 @@ from ..simulation.mocap import MotionCaptureConfig
 from ..simulation.nominal_plant import DEFAULT_EFFECTIVE_MASS_KG, NominalPlant, synthetic_model
 from ..simulation.record import RunResult
 from ..simulation.references import ConstantReference, PaperTrajectory, Reference, StepReference
-from ..simulation.runner import U_FEEDBACK_MODES, run_closed_loop
+from ..simulation.runner import U_FEEDBACK_MODES, RunEstimate, estimate_run, run_closed_loop
 from ..simulation.servo import ServoConfig
 from ..simulation.uncertainty import UncertaintyConfig
 
 __all__ = ["Scenario", "ModelConfig", "NominalPlantConfig", "ReferenceConfig", "StepConfig",
-           "RunConfig", "MetricsConfig", "load_scenario", "run_scenario", "scenario_metrics"]
+           "RunConfig", "MetricsConfig", "load_scenario", "run_scenario", "scenario_metrics",
+           "estimate_scenario"]
 
 Vec3 = tuple[float, float, float]
 _SYNTHETIC_KEYS = ("natural_frequency_hz", "damping_ratio", "drop_mm_per_rad", "radial_mm_per_rad")
@@ -463,6 +465,36 @@ def load_scenario(path: str | Path) -> Scenario:
         return Scenario.from_dict(data, base_dir=path.parent)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from exc
+
+
+def estimate_scenario(scenario: Scenario, duration_s: float | None = None) -> RunEstimate:
+    """Steps and memory a scenario's run would take, from its settings alone (nothing is built).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        As returned by :func:`load_scenario` (or built by ``from_dict`` without checks).
+    duration_s : float, optional
+        Simulated time, s (default: run.duration_s).
+
+    Returns
+    -------
+    RunEstimate
+        Call its :meth:`~softtripod.simulation.runner.RunEstimate.check` to refuse a run over the
+        limits. The nominal plant's RK4 sub-steps (internal_dt_s) count as time steps; the FEM
+        plant counts one per grid step (its own cost per step is much higher, docs/performance.md).
+    """
+    run = scenario.run
+    rate_hz = scenario.sensor_config().rate_hz
+    dt = run.dt_s if run.dt_s is not None else 0.1 / rate_hz
+    substeps = 1
+    if scenario.plant.get("kind") == "nominal":
+        internal = from_dict(NominalPlantConfig, scenario.plant, "plant").internal_dt_s
+        substeps = max(1, math.ceil(dt / internal - 1e-9))   # as NominalPlant.step
+    # "auto" may fall back to the python loop: estimate that (the larger) one
+    engine = "compiled" if run.engine == "compiled" else "python"
+    return estimate_run(run.duration_s if duration_s is None else duration_s, rate_hz,
+                        run.control_rate_hz, run.dt_s, substeps, engine)
 
 
 def run_scenario(scenario: Scenario, progress: Callable[[float, float], None] | None = None) -> RunResult:

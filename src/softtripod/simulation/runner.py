@@ -21,6 +21,7 @@ diagnosis), and ``"command"`` passes the latest command instead (the mistake NOT
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from typing import Callable
@@ -29,16 +30,157 @@ import numpy as np
 
 from .._validation import as_vector, check_positive
 from ..control.base import Controller
-from ..errors import SofttripodError
+from ..errors import ResourceLimitError, SofttripodError
 from .mocap import MotionCapture, MotionCaptureConfig
 from .plant import Plant
 from .record import RunResult
 from .references import Reference
 from .servo import ServoConfig, ServoModel
 
-__all__ = ["run_closed_loop", "LoopTiming", "U_FEEDBACK_MODES"]
+__all__ = ["run_closed_loop", "LoopTiming", "U_FEEDBACK_MODES", "RunEstimate", "estimate_run",
+           "MAX_RUN_BYTES", "MAX_TIME_STEPS"]
 
 U_FEEDBACK_MODES = ("replica", "true", "command")
+
+#: Largest estimated memory of a run's arrays and records that :meth:`RunEstimate.check` allows, bytes (2 GiB).
+MAX_RUN_BYTES = 2 * 1024 ** 3
+#: Largest number of time steps (grid steps x plant sub-steps) :meth:`RunEstimate.check` allows.
+#: The python loop takes about 100-300 us per grid step on a 2-core machine, so 1e7 time steps at
+#: the default 2 plant sub-steps per grid step are of the order of 10-25 minutes.
+MAX_TIME_STEPS = 10_000_000
+
+# Memory per item, bytes, measured with tracemalloc on scenarios/examples/step_y.toml (2 s and 8 s):
+# the python loop holds 3.5-4.1 kB per controller update (the rows as Python objects with the
+# diagnostics, then the RunResult arrays); the compiled loop about 1 kB per frame (pre-drawn
+# markers, output arrays). Both keep (N + 1, 3) float64 angle histories per grid step (two in the
+# python loop); the python loop's capture and tick schedules cost three 8-byte arrays and a set
+# entry (about 100 bytes) per item.
+_PY_BYTES_PER_UPDATE = 4096
+_PY_BYTES_PER_SCHEDULED = 128
+_COMPILED_BYTES_PER_FRAME = 1024
+_BYTES_PER_GRID_STEP = {"python": 48, "compiled": 24}
+
+
+def _fmt_bytes(n: float) -> str:
+    for unit, size in (("TiB", 2 ** 40), ("GiB", 2 ** 30), ("MiB", 2 ** 20), ("kiB", 2 ** 10)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n:.0f} B"
+
+
+@dataclasses.dataclass(frozen=True)
+class RunEstimate:
+    """What a closed-loop run will allocate and step through, estimated before it starts.
+
+    Parameters
+    ----------
+    grid_steps : float
+        Steps of the loop's grid (duration / dt_s).
+    plant_substeps : int
+        Integration sub-steps of the plant per grid step (1 when unknown, e.g. the FEM plant).
+    frames : float
+        Motion-capture frames.
+    updates : float
+        Controller updates (rows of the record).
+    bytes : float
+        Memory of the loop's arrays and records, bytes (a rough upper estimate).
+    dt_s : float
+        Grid step, s.
+    """
+
+    grid_steps: float
+    plant_substeps: int
+    frames: float
+    updates: float
+    bytes: float
+    dt_s: float
+
+    @property
+    def time_steps(self) -> float:
+        """Grid steps times plant sub-steps: what the run's duration grows with."""
+        return self.grid_steps * self.plant_substeps
+
+    def check(self, max_bytes: float = MAX_RUN_BYTES, max_time_steps: float = MAX_TIME_STEPS,
+              hint: str = "") -> "RunEstimate":
+        """Raise when the run exceeds a limit; return ``self`` otherwise.
+
+        Parameters
+        ----------
+        max_bytes : float
+            Memory limit, bytes.
+        max_time_steps : float
+            Limit on :attr:`time_steps`.
+        hint : str
+            Appended to the message (e.g. how to lift the limit).
+
+        Raises
+        ------
+        ResourceLimitError
+            One line with what the run would need and the limits.
+        """
+        over = []
+        if self.time_steps > max_time_steps:
+            over.append(f"{self.time_steps:.3g} time steps ({self.grid_steps:.3g} grid steps of "
+                        f"{self.dt_s:.3g} s x {self.plant_substeps} plant sub-steps; limit "
+                        f"{max_time_steps:.3g})")
+        if self.bytes > max_bytes:
+            over.append(f"about {_fmt_bytes(self.bytes)} of memory for {self.updates:.3g} "
+                        f"controller updates and {self.frames:.3g} frames (limit "
+                        f"{_fmt_bytes(max_bytes)})")
+        if over:
+            raise ResourceLimitError(f"the run would need {' and '.join(over)}{hint}")
+        return self
+
+
+def estimate_run(duration_s: float, frame_rate_hz: float, control_rate_hz: float | None = None,
+                 dt_s: float | None = None, plant_substeps: int = 1,
+                 engine: str = "python") -> RunEstimate:
+    """Estimate the steps and memory of a run from its settings alone (nothing is allocated).
+
+    Parameters
+    ----------
+    duration_s : float
+        Simulated time, s (> 0).
+    frame_rate_hz : float
+        Motion-capture rate, Hz (> 0).
+    control_rate_hz : float, optional
+        Controller rate, Hz; None = every delivered frame.
+    dt_s : float, optional
+        Grid step, s; None = a tenth of the frame period (as :class:`LoopTiming`).
+    plant_substeps : int
+        Plant integration sub-steps per grid step (>= 1).
+    engine : {"python", "compiled"}
+        :func:`run_closed_loop` or :func:`~softtripod.simulation.fast_loop.run_closed_loop_fast`.
+
+    Returns
+    -------
+    RunEstimate
+    """
+    owner = "estimate_run"
+    duration_s = check_positive(duration_s, "duration_s", owner)
+    frame_rate_hz = check_positive(frame_rate_hz, "frame_rate_hz", owner)
+    if engine not in _BYTES_PER_GRID_STEP:
+        raise ValueError(f"The 'engine' parameter of {owner} must be one of "
+                         f"{', '.join(_BYTES_PER_GRID_STEP)}; got {engine!r}")
+    if isinstance(plant_substeps, bool) or not isinstance(plant_substeps, int) or plant_substeps < 1:
+        raise ValueError(f"The 'plant_substeps' parameter of {owner} must be an integer >= 1; "
+                         f"got {plant_substeps!r}")
+    dt = 0.1 / frame_rate_hz if dt_s is None else check_positive(dt_s, "dt_s", owner)
+    # floats throughout: a mistaken setting (1e9 Hz, 1e9 s) must give a number, not an allocation
+    grid = math.floor(duration_s / dt) + 1.0
+    frames = math.floor(duration_s * frame_rate_hz) + 1.0
+    if control_rate_hz is None:
+        ticks, updates = 0.0, frames
+    else:
+        ticks = math.floor(duration_s * check_positive(control_rate_hz, "control_rate_hz", owner)) + 1.0
+        updates = min(ticks, frames)
+    if engine == "python":
+        nbytes = (grid * _BYTES_PER_GRID_STEP["python"] + (frames + ticks) * _PY_BYTES_PER_SCHEDULED
+                  + updates * _PY_BYTES_PER_UPDATE)
+    else:
+        nbytes = grid * _BYTES_PER_GRID_STEP["compiled"] + frames * _COMPILED_BYTES_PER_FRAME
+    return RunEstimate(grid_steps=grid, plant_substeps=plant_substeps, frames=frames,
+                       updates=updates, bytes=nbytes, dt_s=dt)
 
 
 def _as_servo(servo) -> ServoModel:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_path
 from .._validation import as_array, check_positive
 from ..errors import ConfigError, ShapeError
 from ..fem.meshing import REGION_CLAMP, REGION_TOP_PIECE
@@ -174,7 +175,8 @@ def render_pose(tripod, x, u, out, title: str | None = None, dpi: int = 100) -> 
     fig, ax = _figure(dpi=dpi)
     draw_tripod(ax, tripod, x, u, title=title)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
+    with atomic_path(out) as tmp:       # an interrupted write never replaces a good picture
+        fig.savefig(tmp)
     return out
 
 
@@ -226,7 +228,7 @@ def animate_poses(tripod, poses, out, fps: float = 20.0, dpi: int = 80,
         writer = PillowWriter(fps=fps)
     fig, ax = _figure(dpi=dpi)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with writer.saving(fig, str(out), dpi):
+    with atomic_path(out) as tmp, writer.saving(fig, str(tmp), dpi):
         for pose in poses:
             label = f"t = {pose.t:.2f} s" if title is None else f"{title}, t = {pose.t:.2f} s"
             draw_tripod(ax, tripod, pose.x, pose.u, title=label)

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from .._io import atomic_path
+
 __all__ = ["plot_position", "plot_error", "plot_inputs", "plot_uncertainty", "save_all"]
 
 _AXES = ("x", "y", "z")
@@ -28,7 +30,9 @@ def _figure(rows: int, title: str) -> tuple[Figure, np.ndarray]:
 
 def _finish(fig: Figure, path) -> Figure:
     if path is not None:
-        fig.savefig(Path(path), dpi=110)
+        # atomic: an interrupted run never leaves a truncated PNG in place of the previous one
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110)
     return fig
 
 
