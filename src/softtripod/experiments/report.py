@@ -11,6 +11,8 @@ import html
 import math
 from pathlib import Path
 
+from .._io import atomic_write
+
 __all__ = ["fmt", "metrics_table", "render_markdown", "render_html", "write_report"]
 
 
@@ -157,6 +159,7 @@ def write_report(blocks, out_dir, title: str) -> tuple[Path, Path]:
     out_dir = Path(out_dir)
     md = out_dir / "report.md"
     page = out_dir / "report.html"
-    md.write_text(render_markdown(blocks, out_dir))
-    page.write_text(render_html(blocks, title, out_dir))
+    for path, text in ((md, render_markdown(blocks, out_dir)), (page, render_html(blocks, title, out_dir))):
+        with atomic_write(path) as fh:
+            fh.write(text)
     return md, page

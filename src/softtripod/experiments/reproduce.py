@@ -32,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import load_toml
+from .._io import atomic_path, atomic_write
+from ..config import from_dict, load_toml
 from ..errors import ConfigError, SofttripodError, UnstableGainsError
 from ..simulation import metrics as _metrics
 from .manifest import DEFAULT_MANIFEST, EXPERIMENTS, METRICS, Manifest, load_manifest
@@ -267,7 +268,8 @@ def execute_run(spec: RunSpec) -> RunOutcome:
                           failure=f"{type(exc).__name__}: {exc}")
     if spec.log_path is not None:
         Path(spec.log_path).parent.mkdir(parents=True, exist_ok=True)
-        result.to_csv(spec.log_path)
+        with atomic_path(spec.log_path) as tmp:
+            result.to_csv(tmp)
     return RunOutcome(spec.experiment, spec.controller, experiment_metrics(result), result.t.copy(),
                       result.error.copy(), _events(spec.data), time.perf_counter() - tic)
 
@@ -309,7 +311,8 @@ def run_identification(manifest: Manifest, out_dir: Path, quick: bool) -> Identi
                              servo=scenario.servo, mocap=scenario.sensor_config(), dt_s=scenario.run.dt_s,
                              u0=u0, u_feedback="replica")
     log_path = out_dir / "excitation.csv"
-    record.to_csv(log_path)
+    with atomic_path(log_path) as tmp:
+        record.to_csv(tmp)
     log = read_log(log_path)
     result = identify(log.t, log.P, log.u, method=spec.method, skip_s=spec.skip_s,
                       holdout_fraction=spec.holdout_fraction)
@@ -371,7 +374,7 @@ def _tune_job(manifest: Manifest, model_path: str, quick: bool, out_dir: str):
     rule = pid_gains_from_settling(spec.initial_settling_time_s)
     initial = {k: float(np.mean(rule[k])) for k in ("Kp", "Ki", "Kd")}
     tuning = tune_pid(cost, initial, max_evaluations=budget)
-    with open(Path(out_dir) / "pid_tuning.json", "w") as fh:
+    with atomic_write(Path(out_dir) / "pid_tuning.json") as fh:
         json.dump({**tuning.to_dict(), "history": [{"gains": g, "itae_mm_s2": c} for g, c in tuning.history]},
                   fh, indent=2)
     return tuning
@@ -388,8 +391,49 @@ def _dedupe_key(spec: RunSpec) -> str:
     return json.dumps(data, sort_keys=True, default=str)
 
 
+def check_resources(manifest: Manifest, experiments, quick: bool, hint: str = "") -> None:
+    """Refuse a plan whose identification run or any experiment exceeds the run limits.
+
+    Estimated from the scenario files alone (:func:`~softtripod.experiments.scenario.estimate_scenario`),
+    before anything runs; the controller variants share their experiment's timing.
+
+    Parameters
+    ----------
+    manifest : Manifest
+        The plan.
+    experiments : sequence of str
+        The experiments to run.
+    quick : bool
+        Apply the [quick] overrides.
+    hint : str
+        Appended to the message.
+
+    Raises
+    ------
+    ResourceLimitError
+        Naming the scenario file, what its run would need and the limits.
+    """
+    from ..identification import named_excitation
+    from .scenario import Scenario, estimate_scenario
+
+    def check(path, data, duration_s=None):
+        try:
+            estimate_scenario(from_dict(Scenario, data), duration_s).check(hint=hint)
+        except SofttripodError as exc:
+            raise type(exc)(f"{path}: {exc}") from exc
+
+    spec = manifest.identification
+    data = load_toml(manifest.path(spec.scenario))
+    data["plant"] = _merge(data.get("plant", {}), manifest.mode(quick).plant)
+    signal = named_excitation(spec.excitation, manifest.mode(quick).excitation_duration_s)
+    check(manifest.path(spec.scenario), data, signal.duration_s)
+    for exp in experiments:
+        check(manifest.path(manifest.experiments[exp].scenario),
+              scenario_table(manifest, exp, None, None, quick))
+
+
 def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs: int = 2,
-              show_progress: bool = True, experiments=None) -> Reproduction:
+              show_progress: bool = True, experiments=None, force: bool = False) -> Reproduction:
     """Run the whole reproduction and write ``metrics.json``, the logs, the figures and the report.
 
     Parameters
@@ -406,6 +450,8 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         Show a tqdm progress bar (on stderr).
     experiments : sequence of str, optional
         Run only these experiments (default: all seven).
+    force : bool
+        Run even when a run's estimate exceeds the limits (:func:`check_resources`).
 
     Returns
     -------
@@ -424,6 +470,8 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         raise ValueError(f"The 'experiments' parameter of reproduce must name experiments of "
                          f"{', '.join(EXPERIMENTS)}; got {bad[0]!r}")
     manifest = load_manifest(manifest_path)
+    if not force:
+        check_resources(manifest, chosen, quick, hint="; --force runs it anyway")
     out_dir = Path(out_dir).resolve()
     (out_dir / "runs").mkdir(parents=True, exist_ok=True)
     plan = [(exp, ctrl) for exp in chosen for ctrl in manifest.controllers_for(exp, quick)]
@@ -518,7 +566,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         bar.close()
     metrics = {exp: {ctrl: outcomes[exp][ctrl].metrics for ctrl in manifest.controllers_for(exp, quick)
                      if ctrl in outcomes[exp]} for exp in chosen}
-    with open(out_dir / "metrics.json", "w") as fh:
+    with atomic_write(out_dir / "metrics.json") as fh:
         json.dump(metrics, fh, indent=2, allow_nan=False)
     result = Reproduction(out_dir, quick, manifest, ident, tuning, outcomes, metrics, Path(str(model_path)),
                           time.perf_counter() - tic, tuning_failure)

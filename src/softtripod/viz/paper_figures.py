@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_path
+
 __all__ = ["FigureSpec", "PAPER_FIGURES", "plot_errors", "error_figure", "draw_paper_figures"]
 
 _AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
@@ -159,6 +161,7 @@ def draw_paper_figures(runs: dict, out_dir, specs=PAPER_FIGURES, band_mm: float 
         panels = [(title, *runs[exp][ctrl], tuple(events.get(exp, ()))) for exp, ctrl, title in spec.panels]
         fig = error_figure(panels, spec.caption, band_mm)
         path = out_dir / f"{spec.stem}.png"
-        fig.savefig(path, dpi=110)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110)
         written[spec.stem] = path
     return written
