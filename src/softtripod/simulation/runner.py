@@ -100,16 +100,16 @@ class RunEstimate:
         """Grid steps times plant sub-steps: what the run's duration grows with."""
         return self.grid_steps * self.plant_substeps
 
-    def check(self, max_bytes: float = MAX_RUN_BYTES, max_time_steps: float = MAX_TIME_STEPS,
+    def check(self, max_bytes: float | None = None, max_time_steps: float | None = None,
               hint: str = "") -> "RunEstimate":
         """Raise when the run exceeds a limit; return ``self`` otherwise.
 
         Parameters
         ----------
-        max_bytes : float
-            Memory limit, bytes.
-        max_time_steps : float
-            Limit on :attr:`time_steps`.
+        max_bytes : float, optional
+            Memory limit, bytes (default :data:`MAX_RUN_BYTES`).
+        max_time_steps : float, optional
+            Limit on :attr:`time_steps` (default :data:`MAX_TIME_STEPS`).
         hint : str
             Appended to the message (e.g. how to lift the limit).
 
@@ -118,6 +118,9 @@ class RunEstimate:
         ResourceLimitError
             One line with what the run would need and the limits.
         """
+        # the module's limits are read now, not at import, so that they can be changed at run time
+        max_bytes = MAX_RUN_BYTES if max_bytes is None else max_bytes
+        max_time_steps = MAX_TIME_STEPS if max_time_steps is None else max_time_steps
         over = []
         if self.time_steps > max_time_steps:
             over.append(f"{self.time_steps:.3g} time steps ({self.grid_steps:.3g} grid steps of "
