@@ -90,6 +90,7 @@ def test_every_method_runs(method, extra, signal_csv, tmp_path):
     ("t,x,x\n0,1,2\n", r"distinct"),
     ("t,x\n", r"no data rows"),
     ("", r"empty file"),
+    ("t,x\n0,1\n", r"1 data row; at least 2 rows \(two sample times\) are needed"),
 ])
 def test_bad_files_get_a_one_line_error_naming_the_line(text, match, tmp_path, capsys):
     path = _write(tmp_path / "bad.csv", text)

@@ -73,3 +73,44 @@ def test_errors_are_one_line_and_exit_1(tmp_path, log_path, capsys):
                  "--differentiator", str(opts)]) == 1
     assert "[differentiator]" in capsys.readouterr().err
     assert not (tmp_path / "m.toml").exists()
+
+
+@pytest.mark.parametrize("table, needle", [
+    ('order = "two"', "'differentiator.order' must be 2 (identification needs P''); got 'two'"),
+    ("order = 3", "'differentiator.order' must be 2"),
+    ('method = "fast"', "'differentiator.method' must be one of homd, high-gain, hosm, savgol; got 'fast'"),
+    ("epsilon = 0.02\nalhpa = 0.9", "alhpa"),
+])
+def test_every_key_of_the_differentiator_file_is_checked(table, needle, tmp_path, log_path, capsys):
+    opts = tmp_path / "d.toml"
+    opts.write_text(f"[differentiator]\n{table}\n")
+    out = tmp_path / "m.toml"
+    assert main(["identify", str(log_path), "--out", str(out), "--differentiator", str(opts)]) == 1
+    err = capsys.readouterr().err
+    assert needle in err and "d.toml" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+def test_the_file_sets_the_method_and_a_conflicting_method_is_refused(tmp_path, log_path, capsys):
+    opts = tmp_path / "d.toml"
+    opts.write_text('[differentiator]\nmethod = "savgol"\norder = 2\nwindow_s = 0.05\n')
+    out, report = tmp_path / "m.toml", tmp_path / "fit.json"
+    assert main(["identify", str(log_path), "--out", str(out), "--differentiator", str(opts),
+                 "--method", "homd"]) == 1
+    err = capsys.readouterr().err
+    assert "--method homd conflicts with differentiator.method = 'savgol' in" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+    assert main(["identify", str(log_path), "--out", str(out), "--differentiator", str(opts),
+                 "--json", str(report)]) == 0
+    assert json.loads(report.read_text())["fit"]["method"] == "savgol"
+    assert main(["identify", str(log_path), "--out", str(out), "--differentiator", str(opts),
+                 "--method", "savgol"]) == 0          # the same method twice is no conflict
+
+
+def test_numbers_in_messages_are_plain(tmp_path, capsys):
+    rows = "\n".join(f"{t},1,2,3,0,0,0" for t in [0.0, 0.1, 0.1] + [0.2 + 0.1 * k for k in range(12)])
+    bad = tmp_path / "dup.csv"
+    bad.write_text("t,P_x,P_y,P_z,u_1,u_2,u_3\n" + rows + "\n")
+    assert main(["identify", str(bad), "--out", str(tmp_path / "m.toml")]) == 1
+    err = capsys.readouterr().err
+    assert "time must increase strictly; got 0.1 after 0.1" in err and "np." not in err, err

@@ -66,3 +66,19 @@ def test_differentiator_options_are_checked_by_the_estimation_layer(record):
     t, P, _, _, _ = record
     with pytest.raises(ConfigError, match="differentiator"):
         estimate_derivatives(t, P, "homd", {"L": 5.0})
+
+
+def test_order_and_method_keys_are_checked_not_overridden():
+    t = np.arange(200) / 120.0
+    P = np.column_stack([np.sin(t), np.cos(t), t])
+    with pytest.raises(ValueError, match="must have order = 2.*got order = 'two'"):
+        estimate_derivatives(t, P, "hosm", {"order": "two"})
+    with pytest.raises(ValueError, match="method = 'homd', which conflicts with method = 'hosm'"):
+        estimate_derivatives(t, P, "hosm", {"method": "homd"})
+    same = estimate_derivatives(t, P, "savgol", {"method": "savgol", "order": 2})
+    np.testing.assert_array_equal(same, estimate_derivatives(t, P, "savgol"))
+
+
+def test_non_increasing_time_is_reported_with_plain_numbers():
+    with pytest.raises(ValueError, match=r"got t\[2\] = 0.1 after t\[1\] = 0.1$"):
+        estimate_derivatives([0.0, 0.1, 0.1, 0.2], np.zeros((4, 3)), "hosm")

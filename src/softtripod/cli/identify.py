@@ -106,9 +106,10 @@ def run(args: argparse.Namespace) -> int:
     others = [(path, NominalModel.load(path)) for path in args.compare]
     log = read_log(args.log)
     try:
+        # first, alone: an error here is the differentiator's, and the message names its source
         D = estimate_derivatives(log.t, log.P, method, table)
     except (TypeError, ValueError) as exc:
-        raise _config_error(exc, args.differentiator or f"--method {method}") from exc
+        raise ConfigError(f"{args.differentiator or f'--method {method}'}: {exc}") from exc
     try:
         result = identify(log.t, log.P, log.u, method=method, differentiator=table,
                           skip_s=args.skip, holdout_fraction=args.holdout)
