@@ -70,7 +70,7 @@ def test_toml_round_trip(tmp_path):
     save_toml({"controller": to_dict(c)}, path)
     back = from_dict(Ctrl, load_toml(path)["controller"], "controller")
     assert back == c
-    assert not (tmp_path / "c.toml.tmp").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["c.toml"]     # no temporary file left
 
 
 def test_broken_toml_names_the_file(tmp_path):
