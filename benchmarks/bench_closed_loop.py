@@ -35,7 +35,7 @@ from softtripod.simulation.servo import ServoConfig
 from softtripod.simulation.uncertainty import UncertaintyConfig
 
 DURATION_S, DT, LATENCY_STEPS = 10.0, 1e-3, 5
-MODEL = synthetic_model(drop_mm_per_rad=15.0, radial_mm_per_rad=24.0)   # as scenarios/examples
+MODEL = synthetic_model(lift_mm_per_rad=15.0, radial_mm_per_rad=24.0)   # as scenarios/examples
 UNC = UncertaintyConfig(stiffness_scale=1.1, damping_scale=0.7, input_scale=(0.95, 1.05, 1.0),
                         cubic_stiffness_per_s2_mm2=0.1)
 SERVO = ServoConfig()

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from softtripod.control.factory import build_controller
+from softtripod.model.angles import U_MAX_RAD, U_MIN_RAD
 from softtripod.simulation.fast_loop import _references, run_closed_loop_fast
 from softtripod.simulation.mocap import MotionCapture, MotionCaptureConfig
 from softtripod.simulation.nominal_plant import NominalPlant, synthetic_model
@@ -12,9 +13,9 @@ from softtripod.simulation.runner import run_closed_loop
 from softtripod.simulation.servo import ServoConfig
 from softtripod.simulation.uncertainty import UncertaintyConfig
 
-MODEL = synthetic_model(drop_mm_per_rad=15.0, radial_mm_per_rad=24.0)
+MODEL = synthetic_model(lift_mm_per_rad=15.0, radial_mm_per_rad=24.0)
 UNC = UncertaintyConfig(stiffness_scale=1.1, damping_scale=0.7, cubic_stiffness_per_s2_mm2=0.1)
-U0 = np.full(3, np.radians(15.0))
+U0 = np.zeros(3)                    # the kit's rest pose (model.angles)
 # 1 kHz frames on a 1 ms grid with 5 ms latency: the dense path of _references, no drops
 MOCAP = MotionCaptureConfig(rate_hz=1000.0, latency_s=0.005, noise_mm=0.05, seed=11)
 
@@ -22,7 +23,7 @@ MOCAP = MotionCaptureConfig(rate_hz=1000.0, latency_s=0.005, noise_mm=0.05, seed
 def _parts():
     plant = NominalPlant(MODEL, UNC, internal_dt=1e-3)
     ctrl = build_controller({"kind": "proposed", "Kp": 400.0, "Kd": 40.0, "d_filter_s": 0.03,
-                             "u_min": 0.0, "u_max": np.radians(60.0),
+                             "u_min": U_MIN_RAD, "u_max": U_MAX_RAD,
                              "differentiator": {"method": "high-gain", "epsilon": 0.004}},
                             MODEL, 1000.0)
     P0 = plant.reset(U0)

@@ -127,16 +127,18 @@ def test_errors_and_nothing_lost():
 
 
 def test_synthetic_gain_follows_the_servo_convention():
-    """Positive u (arm tip inward) lowers P; arm 1 further in moves P away from motor 1 (-x)."""
-    model = synthetic_model(drop_mm_per_rad=4.0, radial_mm_per_rad=6.0)
+    """Positive u (arm tip up, model.angles) raises P; arm 1 up moves P away from motor 1 (-x)."""
+    model = synthetic_model(lift_mm_per_rad=4.0, radial_mm_per_rad=6.0)
     G = -np.linalg.solve(model.A_p, model.B)              # static gain, mm/rad
-    np.testing.assert_allclose(G[1], [-4.0, -4.0, -4.0], rtol=1e-12)
+    np.testing.assert_allclose(G[1], [4.0, 4.0, 4.0], rtol=1e-12)
     assert G[0, 0] == pytest.approx(-6.0) and G[2, 0] == pytest.approx(0.0, abs=1e-12)
     plant = NominalPlant(model)
-    P_flat = plant.reset([0.0, 0.0, 0.0])
-    P_in = plant.reset(np.radians([15.0, 15.0, 15.0]))
-    assert P_in[1] == pytest.approx(P_flat[1] - 3 * 4.0 * np.radians(15.0))
+    P_rest = plant.reset([0.0, 0.0, 0.0])
+    P_up = plant.reset(np.radians([15.0, 15.0, 15.0]))
+    assert P_up[1] == pytest.approx(P_rest[1] + 3 * 4.0 * np.radians(15.0))
+    P_down = plant.reset(np.radians([-15.0, -15.0, -15.0]))
+    assert P_down[1] == pytest.approx(P_rest[1] - 3 * 4.0 * np.radians(15.0))
     P_arm1 = plant.reset(np.radians([20.0, 15.0, 15.0]))
-    assert P_arm1[0] < P_in[0]
-    with pytest.raises(ValueError, match="'drop_mm_per_rad' parameter of synthetic_model"):
-        synthetic_model(drop_mm_per_rad=-1.0)
+    assert P_arm1[0] < P_up[0]
+    with pytest.raises(ValueError, match="'lift_mm_per_rad' parameter of synthetic_model"):
+        synthetic_model(lift_mm_per_rad=-1.0)

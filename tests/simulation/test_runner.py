@@ -130,8 +130,9 @@ def test_servo_limits_hold_in_closed_loop():
     ref = StepReference([(0.1, P0 + [15, 25, -15])], initial_mm=P0)   # asks far beyond the range
     result = run_closed_loop(plant, ctrl, ref, 1.5, servo=servo,
                              mocap=MotionCaptureConfig(noise_mm=0.2))
-    for u in (result.u_cmd, result.u_applied):
-        assert u.min() >= servo.u_min - 1e-12 and u.max() <= servo.u_max + 1e-12
+    assert result.u_cmd.min() >= servo.u_min - 1e-12 and result.u_cmd.max() <= servo.u_max + 1e-12
+    lo, hi = servo.held_range_rad        # the range's ends on the servo-degree grid (model.angles)
+    assert result.u_applied.min() >= lo - 1e-12 and result.u_applied.max() <= hi + 1e-12
     dt = np.diff(result.t)[:, None]
     assert np.all(np.abs(np.diff(result.u_cmd, axis=0)) <= rate * dt + 1e-9)
     assert np.all(np.abs(np.diff(result.u_applied, axis=0)) <= servo.rate_max_rad_s * dt + 1e-9)
@@ -143,9 +144,9 @@ def test_proposed_controller_settles_a_10mm_step_with_realistic_sensing():
     ctrl = build_controller({"kind": "proposed", "settling_time_s": 0.3,
                              "differentiator": {"method": "hosm", "L": 1e6}}, MODEL, 120.0)
     plant = NominalPlant(MODEL)
-    u0 = [0.3, 0.3, 0.3]                       # 17 deg: inside the one-sided working range
+    u0 = [0.0, 0.0, 0.0]                       # the kit's rest pose (model.angles)
     P0 = plant.reset(u0)
-    ref = StepReference([(0.2, P0 + [0, -10, 0])], initial_mm=P0)   # down: u grows to about 55 deg
+    ref = StepReference([(0.2, P0 + [0, 10, 0])], initial_mm=P0)    # up: u grows to about 38 deg
     result = run_closed_loop(plant, ctrl, ref, 2.0, servo=ServoConfig(),
                              mocap=MotionCaptureConfig(rate_hz=120.0, latency_s=0.005, noise_mm=0.0),
                              u0=u0)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from softtripod.errors import NonFiniteError, NotResetError, ServoLimitError
+from softtripod.model.angles import REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD, quantize_u, u_from_servo_deg
 from softtripod.simulation.servo import ServoConfig, ServoModel, servo_response
 
 DEG = math.pi / 180
@@ -13,7 +14,8 @@ DEG = math.pi / 180
 
 def test_defaults_are_sg90():
     cfg = ServoConfig()
-    assert cfg.range_rad == pytest.approx((0.0, 60 * DEG))    # the one-sided working range
+    assert cfg.range_rad == (U_MIN_RAD, U_MAX_RAD)            # SOFA's real-robot limits about rest
+    assert np.degrees(cfg.range_rad) == pytest.approx((-30.14, 84.28), abs=0.005)
     assert 500 * DEG <= cfg.rate_max_rad_s <= 600 * DEG
     assert cfg.resolution_rad == pytest.approx(DEG)
 
@@ -23,14 +25,45 @@ def test_step_before_reset_raises():
         ServoModel(ServoConfig()).step([0, 0, 0], 0.01)
 
 
-def test_commands_are_rounded_to_whole_degrees_and_clamped():
+def test_commands_are_clamped_then_floored_onto_the_boards_servo_degrees():
     servo = ServoModel(ServoConfig(time_constant_s=0.0, dead_band_rad=0.0))
     servo.reset()
-    target = servo.quantise([20.6 * DEG, -10.6 * DEG, 200 * DEG])
-    assert target == pytest.approx([21 * DEG, 0.0, 60 * DEG])
-    servo.step([20.6 * DEG, -10.6 * DEG, 200 * DEG], 10.0)
-    assert servo.angle == pytest.approx([21 * DEG, 0.0, 60 * DEG])
-    assert servo.quantise([10.4 * DEG, 0.4 * DEG, 59.6 * DEG]) == pytest.approx([10 * DEG, 0.0, 60 * DEG])
+    # u = 0 is servo degree 93.257 -> 93, which holds -0.257 deg; 20.6 deg -> 113.857 -> 113.
+    target = servo.quantise([0.0, 20.6 * DEG, -10.6 * DEG])
+    np.testing.assert_allclose(np.degrees(target) + REST_SERVO_DEG, [93, 113, 82], atol=1e-9)
+    # the floor, not rounding: 0.7 deg above rest is servo degree 93.957 -> 93 (rounding: 94),
+    # and 0.75 deg 94.007 -> 94
+    held = np.degrees(servo.quantise([0.7 * DEG, 0.75 * DEG, -0.25 * DEG])) + REST_SERVO_DEG
+    np.testing.assert_allclose(held, [93, 94, 93], atol=1e-9)
+    # outside the range: clamped first, then floored (the lower limit holds degree 63, 0.12 deg
+    # below U_MIN_RAD; the upper one degree 177)
+    ends = servo.quantise([-200 * DEG, 200 * DEG, U_MIN_RAD])
+    np.testing.assert_allclose(np.degrees(ends) + REST_SERVO_DEG, [63, 177, 63], atol=1e-9)
+    assert ServoConfig().held_range_rad == pytest.approx((ends[0], ends[1]), abs=0)
+    servo.step([-200 * DEG, 200 * DEG, 20.6 * DEG], 10.0)
+    np.testing.assert_array_equal(servo.angle, servo.quantise([-200 * DEG, 200 * DEG, 20.6 * DEG]))
+
+
+def test_quantisation_is_exactly_quantize_u(rng):
+    servo = ServoModel()
+    servo.reset()
+    # random commands in the range, and the grid points themselves (each servo degree 63..177
+    # must hold itself: the floor tolerates the degree-radian round trip)
+    u = rng.uniform(U_MIN_RAD, U_MAX_RAD, size=(3000, 3))
+    grid = u_from_servo_deg(np.arange(63, 178))
+    for row in [*u, *np.column_stack([grid] * 3)]:
+        np.testing.assert_array_equal(servo.quantise(row), quantize_u(np.clip(row, U_MIN_RAD, U_MAX_RAD)))
+    np.testing.assert_array_equal(servo.quantise(np.full(3, grid[10])), np.full(3, grid[10]))
+
+
+def test_other_resolutions_scale_the_servo_degree_grid():
+    exact = ServoModel(ServoConfig(resolution_rad=0.0))
+    exact.reset()
+    np.testing.assert_array_equal(exact.quantise([0.1234, -0.2, 5.0]), [0.1234, -0.2, U_MAX_RAD])
+    coarse = ServoModel(ServoConfig(resolution_rad=2 * DEG))
+    coarse.reset()
+    held = np.degrees(coarse.quantise([0.0, 20.6 * DEG, -10.6 * DEG])) + REST_SERVO_DEG
+    np.testing.assert_allclose(held, [92, 112, 82], atol=1e-9)     # even servo degrees, floor
 
 
 def test_rate_limit_and_range_hold_for_random_commands(rng):
@@ -40,7 +73,9 @@ def test_rate_limit_and_range_hold_for_random_commands(rng):
     angles = servo_response(cfg, commands, dt)
     prev = np.vstack([np.zeros(3), angles[:-1]])
     assert np.all(np.abs(angles - prev) <= cfg.rate_max_rad_s * dt + 1e-12)
-    assert np.all(angles >= cfg.u_min - 1e-12) and np.all(angles <= cfg.u_max + 1e-12)
+    lo, hi = cfg.held_range_rad
+    assert np.all(angles >= lo - 1e-12) and np.all(angles <= hi + 1e-12)
+    assert lo < cfg.u_min and hi < cfg.u_max
 
 
 def test_batch_equals_streaming(rng):
@@ -94,8 +129,8 @@ def test_bad_input_is_rejected_and_loses_nothing():
     assert servo.angle == pytest.approx([0.1] * 3)
     with pytest.raises(ServoLimitError, match="u0"):
         servo.reset([2.0, 0, 0])
-    with pytest.raises(ServoLimitError, match="u0"):     # outside the kit's travel
-        servo.reset([-0.1, 0.1, 0.1])
+    with pytest.raises(ServoLimitError, match="u0"):     # below SOFA's lower limit
+        servo.reset([U_MIN_RAD - 0.01, 0.1, 0.1])
     with pytest.raises(ValueError, match="rate_max_rad_s"):
         ServoConfig(rate_max_rad_s=0.0)
     with pytest.raises(ValueError, match="range_rad"):

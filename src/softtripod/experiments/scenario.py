@@ -5,7 +5,7 @@ Tables (every key is checked strictly; an error names the dotted key)::
     [model]          # the nominal model the controller uses
     source = "paper"              # "paper", "synthetic" or a model TOML path (NominalModel.save),
                                   # relative to the scenario file
-    # natural_frequency_hz, damping_ratio, drop_mm_per_rad, radial_mm_per_rad: "synthetic" only
+    # natural_frequency_hz, damping_ratio, lift_mm_per_rad, radial_mm_per_rad: "synthetic" only
     [plant]
     kind = "nominal"              # or "fem" (the rest of the table goes to build_fem_plant)
     # nominal: model (a [model]-like table or string; default: the controller's model),
@@ -45,7 +45,7 @@ __all__ = ["Scenario", "ModelConfig", "NominalPlantConfig", "ReferenceConfig", "
            "RunConfig", "MetricsConfig", "load_scenario", "run_scenario", "scenario_metrics"]
 
 Vec3 = tuple[float, float, float]
-_SYNTHETIC_KEYS = ("natural_frequency_hz", "damping_ratio", "drop_mm_per_rad", "radial_mm_per_rad")
+_SYNTHETIC_KEYS = ("natural_frequency_hz", "damping_ratio", "lift_mm_per_rad", "radial_mm_per_rad")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,7 +57,7 @@ class ModelConfig:
     source : str
         "paper" (:meth:`NominalModel.paper`), "synthetic" (:func:`synthetic_model`) or the path of
         a model TOML written by :meth:`NominalModel.save` (relative to the scenario file).
-    natural_frequency_hz, damping_ratio, drop_mm_per_rad, radial_mm_per_rad : float, optional
+    natural_frequency_hz, damping_ratio, lift_mm_per_rad, radial_mm_per_rad : float, optional
         Parameters of :func:`~softtripod.simulation.nominal_plant.synthetic_model` (Hz, -, mm/rad,
         mm/rad); only with source = "synthetic".
     """
@@ -65,7 +65,7 @@ class ModelConfig:
     source: str = "paper"
     natural_frequency_hz: float | None = None
     damping_ratio: float | None = None
-    drop_mm_per_rad: float | None = None
+    lift_mm_per_rad: float | None = None
     radial_mm_per_rad: float | None = None
 
     def __post_init__(self):
@@ -341,7 +341,7 @@ class Scenario:
         """
         if isinstance(data, dict) and isinstance(data.get("model"), dict):
             # parsed alone first: through the ModelConfig | str union an error (e.g. the renamed
-            # 'model.lift_mm_per_rad', now drop_mm_per_rad) would not name its key
+            # 'model.drop_mm_per_rad', now lift_mm_per_rad) would not name its key
             from_dict(ModelConfig, data["model"], "model")
         scenario = from_dict(cls, data)
         scenario.base_dir = None if base_dir is None else Path(base_dir)

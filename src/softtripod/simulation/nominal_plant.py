@@ -45,20 +45,21 @@ _N_VEC = 13
 
 
 def synthetic_model(natural_frequency_hz: float = 3.0, damping_ratio: float = 0.3,
-                    drop_mm_per_rad: float = 5.0, radial_mm_per_rad: float = 8.0) -> NominalModel:
+                    lift_mm_per_rad: float = 5.0, radial_mm_per_rad: float = 8.0) -> NominalModel:
     """A plausible tripod-like nominal model: decoupled damped oscillator, geometric static gain.
 
     A_p = -w^2 I, A_v = -2 zeta w I and B = w^2 G in model (2), where column i of the static gain
-    G (mm/rad) is (-radial cos phi_i, -drop, -radial sin phi_i): a positive angle of arm i (the
-    working direction of :mod:`softtripod.model.frame`, arm tip towards the centre) lowers P by
-    ``drop_mm_per_rad`` and moves it away from motor i by ``radial_mm_per_rad``, as on the FEM
-    tripod (arm 1 further in than the others moves P towards -x). It stands for the kit's fast,
-    stable dynamics (the paper's identified model is slow and open-loop unstable, NOTES.md item 6).
+    G (mm/rad) is (-radial cos phi_i, +lift, -radial sin phi_i). Angles follow
+    :mod:`softtripod.model.angles` (u from the kit's rest pose, SOFA's sign): a positive angle of
+    arm i turns its tip up, lifts the end of leg i, raises P by ``lift_mm_per_rad`` and pushes it
+    away from motor i by ``radial_mm_per_rad`` (a tripod whose foot i rises leans away from it:
+    arm 1 up moves P towards -x). It stands for the kit's fast, stable dynamics (the paper's
+    identified model is slow and open-loop unstable, NOTES.md item 6).
 
-    The model is linear about u = 0 (statically P - P_rest = -A_p^-1 B u = G u), but the servos'
-    working range (0 to 60 deg, :class:`~softtripod.simulation.servo.ServoConfig`) is
-    one-sided: u = 0 is its lower end, so scenarios should start at an interior angle (e.g. u0 =
-    15 deg on every arm) to leave room in both directions.
+    The model is linear about u = 0, the kit's rest pose (statically P - P_rest = -A_p^-1 B u =
+    G u), which lies inside the servos' range (-30.14 to +84.28 deg,
+    :class:`~softtripod.simulation.servo.ServoConfig`): scenarios start at rest, with more room
+    upwards than downwards.
 
     Parameters
     ----------
@@ -66,8 +67,8 @@ def synthetic_model(natural_frequency_hz: float = 3.0, damping_ratio: float = 0.
         Natural frequency, Hz (> 0).
     damping_ratio : float
         zeta (> 0).
-    drop_mm_per_rad : float
-        Downward static gain of each servo, mm/rad (> 0): P's height falls by this much per rad.
+    lift_mm_per_rad : float
+        Upward static gain of each servo, mm/rad (> 0): P's height rises by this much per rad.
     radial_mm_per_rad : float
         Horizontal static gain of each servo, away from its motor, mm/rad (> 0).
 
@@ -79,10 +80,10 @@ def synthetic_model(natural_frequency_hz: float = 3.0, damping_ratio: float = 0.
     owner = "synthetic_model"
     w = 2 * math.pi * check_positive(natural_frequency_hz, "natural_frequency_hz", owner)
     zeta = check_positive(damping_ratio, "damping_ratio", owner)
-    drop = check_positive(drop_mm_per_rad, "drop_mm_per_rad", owner)
+    lift = check_positive(lift_mm_per_rad, "lift_mm_per_rad", owner)
     radial = check_positive(radial_mm_per_rad, "radial_mm_per_rad", owner)
     phi = np.asarray(MOTOR_AZIMUTHS_RAD)
-    G = np.vstack([-radial * np.cos(phi), np.full(3, -drop), -radial * np.sin(phi)])
+    G = np.vstack([-radial * np.cos(phi), np.full(3, lift), -radial * np.sin(phi)])
     return NominalModel(A_v=-2 * zeta * w * np.eye(3), A_p=-w ** 2 * np.eye(3), B=w ** 2 * G,
                         name="synthetic")
 

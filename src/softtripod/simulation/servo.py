@@ -1,8 +1,11 @@
 """A hobby-servo model (SG90 by default): range, whole-degree commands, dead band, lag, rate limit.
 
-The command (rad from the neutral pose) is first rounded to the servo's resolution (whole degrees
-on both boards of the kit, NOTES.md item 9) and clamped to the range; the arm then moves towards
-that target with a first-order lag of time constant ``time_constant_s`` whose speed is capped at
+Angles follow :mod:`softtripod.model.angles`: u (rad) from the kit's rest pose (arm horizontal,
+pointing outwards), positive when the arm tip turns up and raises P. A command is first clamped
+to the range and then put on the boards' grid exactly as the real link does
+(:func:`~softtripod.model.angles.quantize_u`: servo degrees ``floor(degrees(SOFA angle)) + 179``,
+so a whole servo degree b holds u = radians(b - REST_SERVO_DEG)); the arm then moves towards that
+target with a first-order lag of time constant ``time_constant_s`` whose speed is capped at
 ``rate_max_rad_s``, and stops as soon as it is within ``dead_band_rad`` of the target (the servo's
 internal controller ignores smaller errors). Each step is integrated exactly (piecewise: the
 rate-limited segment at constant speed, then the exponential segment), so the result does not
@@ -10,11 +13,12 @@ depend on the step length.
 
 Defaults, from the SG90 data in NOTES.md: 0.11 s per 60 degrees (about 545 deg/s), 1 degree
 resolution, a dead band of 0.3 degree (about 3 us of the 500-2400 us pulse), a 20 ms lag, and the
-working range of 0 to 60 degrees from the neutral pose (:mod:`softtripod.model.frame`: positive u
-swings the arm tip towards the centre and brings P down). The kit's firmware allows 0 to 120 degrees,
-but beyond about 30 degrees the FEM tripod's top would pass below the base, which no model here
-handles; 60 degrees keeps margin for transients. The range is one-sided: u = 0 (flat) is its lower
-end, so a run should start at an interior angle (e.g. 15 degrees on every arm).
+range ``(U_MIN_RAD, U_MAX_RAD)`` of :mod:`softtripod.model.angles`, SOFA's limits on the real
+robot: -30.14 to +84.28 deg about the rest pose, so u = 0 lies inside it and a run can start at
+rest. Because the grid's floor is applied after the clamp, the angle a servo holds at the lower
+limit is that of servo degree 63, -30.26 deg, 0.12 deg below ``U_MIN_RAD`` (what the real servo
+holds when the driver sends its lower limit); at the upper limit it holds servo degree 177,
++83.74 deg.
 """
 
 from __future__ import annotations
@@ -27,10 +31,15 @@ import numpy as np
 
 from .._validation import as_array, as_vector, check_positive
 from ..errors import NotResetError, ServoLimitError, ShapeError
+from ..model.angles import _FLOOR_EPS_DEG, REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD
 
 __all__ = ["ServoConfig", "ServoModel", "servo_response"]
 
 _DEG = math.pi / 180.0
+# degrees(x) and radians(x) exactly as NumPy computes them (x * (180 / pi), x * (pi / 180)), so that
+# the kernel's grid is bit for bit that of softtripod.model.angles.quantize_u.
+_DEG_PER_RAD = 180.0 / math.pi
+_RAD_PER_DEG = math.pi / 180.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,21 +49,28 @@ class ServoConfig:
     Parameters
     ----------
     range_rad : tuple of 2 floats
-        (min, max) arm angle, rad from the neutral pose, positive in the working direction (P comes
-        down); default (0, 60 deg), the working range (see the module's notes).
+        (min, max) arm angle, rad from the kit's rest pose, positive when the arm tip turns up
+        (:mod:`softtripod.model.angles`); default ``(U_MIN_RAD, U_MAX_RAD)``, -30.14 to +84.28
+        deg, SOFA's limits on the real robot.
     rate_max_rad_s : float
         Speed limit, rad/s (> 0); default 60 deg per 0.11 s, about 545 deg/s.
     resolution_rad : float
-        Commands are rounded to multiples of this, rad (>= 0; 0 = no rounding); default 1 deg.
+        Width of the grid the servo holds, rad (>= 0); default 1 deg, the boards' whole servo
+        degrees, on which a command goes exactly as
+        :func:`~softtripod.model.angles.quantize_u` puts it. 0 = no quantisation (the servo
+        holds the clamped command). Any other value r scales that grid: the servo holds the
+        servo degrees (``degrees(u) + REST_SERVO_DEG``) that are multiples of degrees(r), taking
+        the one at or below the command as the boards' floor does (e.g. 2 deg: even servo
+        degrees only; the rest pose u = 0 then holds servo degree 92, -1.26 deg).
     dead_band_rad : float
         The arm does not move while within this distance of its target, rad (>= 0); default 0.3 deg.
     time_constant_s : float
         First-order lag of the position loop, s (>= 0; 0 = pure rate limit); default 0.02.
     """
 
-    range_rad: tuple[float, float] = (0.0, 60.0 * _DEG)
+    range_rad: tuple[float, float] = (U_MIN_RAD, U_MAX_RAD)
     rate_max_rad_s: float = 60.0 * _DEG / 0.11
-    resolution_rad: float = 1.0 * _DEG
+    resolution_rad: float = math.radians(1.0)
     dead_band_rad: float = 0.3 * _DEG
     time_constant_s: float = 0.02
 
@@ -84,24 +100,51 @@ class ServoConfig:
         """Upper end of the range, rad."""
         return self.range_rad[1]
 
+    @property
+    def held_range_rad(self) -> tuple[float, float]:
+        """(min, max) angle the servo can hold, rad: the range's ends put on the grid.
+
+        The lower end lies up to one grid step below ``u_min`` (the default: servo degree 63,
+        -30.26 deg); equal to ``range_rad`` when ``resolution_rad`` is 0.
+        """
+        out = np.empty(2)
+        _quantise_into(np.array(self.range_rad), self.params(), out, 2)
+        return float(out[0]), float(out[1])
+
     def params(self) -> np.ndarray:
-        """Kernel bundle (lo, hi, resolution, rate, tau, dead band), shape (6,)."""
-        return np.array([self.u_min, self.u_max, self.resolution_rad, self.rate_max_rad_s,
-                         self.time_constant_s, self.dead_band_rad])
+        """Kernel bundle, shape (8,): (lo, hi, resolution in servo degrees, rate, tau, dead band,
+        REST_SERVO_DEG, floor tolerance in degrees) (rad, deg, rad/s, s)."""
+        return np.array([self.u_min, self.u_max, math.degrees(self.resolution_rad),
+                         self.rate_max_rad_s, self.time_constant_s, self.dead_band_rad,
+                         REST_SERVO_DEG, _FLOOR_EPS_DEG])
 
 
 @numba.njit(cache=True)
-def _quantise(command, prm, out):
-    """Round to the resolution, then clamp to the range (``prm`` as ServoConfig.params)."""
-    for i in range(3):
+def _quantise_into(command, prm, out, n):
+    """Clamp ``command[:n]`` to the range, then put it on the servo's grid (``prm`` as
+    :meth:`ServoConfig.params`) into ``out[:n]``.
+
+    With the default whole degree this is :func:`softtripod.model.angles.quantize_u`, operation
+    for operation: ``radians(floor(degrees(c) + REST_SERVO_DEG + eps) - REST_SERVO_DEG)``.
+    """
+    step, rest, eps = prm[2], prm[6], prm[7]
+    for i in range(n):
         c = command[i]
-        if prm[2] > 0.0:
-            c = math.floor(c / prm[2] + 0.5) * prm[2]
         if c < prm[0]:
             c = prm[0]
         elif c > prm[1]:
             c = prm[1]
+        if step > 0.0:
+            # step = 1 (whole degrees): x / 1 and floor(x) * 1 are exact, so this is quantize_u's floor.
+            servo_deg = math.floor((c * _DEG_PER_RAD + rest + eps) / step) * step
+            c = (servo_deg - rest) * _RAD_PER_DEG
         out[i] = c
+
+
+@numba.njit(cache=True)
+def _quantise(command, prm, out):
+    """:func:`_quantise_into` for the three servos."""
+    _quantise_into(command, prm, out, 3)
 
 
 @numba.njit(cache=True)
@@ -182,16 +225,17 @@ class ServoModel:
 
     Notes
     -----
-    The command is rounded to ``resolution_rad`` and clamped to ``range_rad`` when it is received
-    (``step``); the controller keeps its unrounded command (NOTES.md item 9). The applied angle is
-    therefore always inside the range and moves at most ``rate_max_rad_s * dt`` per step.
+    The command is clamped to ``range_rad`` and put on the grid of ``resolution_rad`` when it is
+    received (``step``), as :func:`softtripod.model.angles.quantize_u` does for the boards; the
+    controller keeps its unrounded command (NOTES.md item 9). The applied angle therefore stays
+    within :attr:`ServoConfig.held_range_rad` and moves at most ``rate_max_rad_s * dt`` per step.
     """
 
     def __init__(self, config: ServoConfig | None = None):
         self.config = config
 
     def reset(self, u0=None) -> np.ndarray:
-        """Put the arms at ``u0`` (rad, (3,), default zeros), which must lie in the range.
+        """Put the arms at ``u0`` (rad, (3,), default zeros: the rest pose), which must lie in the range.
 
         Returns the angle (rad, (3,)). Raises ``ServoLimitError`` outside the range.
         """
@@ -217,12 +261,12 @@ class ServoModel:
 
     @property
     def target(self) -> np.ndarray:
-        """The last command after rounding and clamping, rad, (3,)."""
+        """The last command after clamping and quantisation, rad, (3,)."""
         self._require_reset()
         return self._target.copy()
 
     def quantise(self, command_rad) -> np.ndarray:
-        """What the servo makes of a command: rounded to the resolution, clamped to the range (rad)."""
+        """What the servo makes of a command (rad): clamped to the range, then put on the grid."""
         self._require_reset()
         command = as_vector(command_rad, "command_rad", "ServoModel.quantise", 3)
         out = np.empty(3)
