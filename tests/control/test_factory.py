@@ -61,3 +61,26 @@ def test_bad_rate_and_model(paper_model):
         build_controller({"kind": "pid"}, paper_model, 0.0)
     with pytest.raises(ConfigError, match="NominalModel"):
         build_controller({"kind": "pid"}, None, 100.0)
+
+
+@pytest.mark.parametrize("table", [
+    {"kind": "proposed", "differentiator": DIFF}, {"kind": "pid", "settling_time_s": 1.0},
+    {"kind": "smc", "differentiator": DIFF, "disturbance_bound": 100.0},
+    {"kind": "adrc", "settling_time_s": 0.5}])
+def test_default_output_range_is_the_servos(paper_model, table):
+    """Without u_min/u_max a table's controller saturates at model.angles' range, as the servos do."""
+    from softtripod.model.angles import U_MAX_RAD, U_MIN_RAD
+    from softtripod.simulation.servo import ServoConfig
+    c = build_controller(table, paper_model, 500.0)
+    assert (c.u_min, c.u_max) == (U_MIN_RAD, U_MAX_RAD) == ServoConfig().range_rad
+    for far_mm in (500.0, -500.0):       # a far reference drives the command to an end, not beyond
+        c.reset(np.zeros(3), 0.0, np.zeros(3))
+        u, seen = np.zeros(3), []
+        for k in range(200):
+            ref = np.zeros((3, 3))
+            ref[0] = far_mm
+            u = c.step(np.zeros(3), 0.002 * (k + 1), ref, u)
+            seen.append(u)
+        seen = np.asarray(seen)
+        assert np.all(seen >= U_MIN_RAD - 1e-12) and np.all(seen <= U_MAX_RAD + 1e-12)
+        assert np.isclose(seen.min(), U_MIN_RAD) or np.isclose(seen.max(), U_MAX_RAD)

@@ -12,8 +12,8 @@ Example::
     kind = "proposed"
     settling_time_s = 0.4
     damping = 1.0
-    u_min = -0.8
-    u_max = 1.2
+    u_min = -0.3            # rad from the rest pose; default -0.526, the servos' range
+    u_max = 1.2             # (U_MIN_RAD..U_MAX_RAD of softtripod.model.angles)
     rate_max = 9.0
     [controller.differentiator]
     ...
@@ -29,6 +29,7 @@ import numpy as np
 
 from ..config import from_dict
 from ..errors import ConfigError, SofttripodError
+from ..model.angles import U_MAX_RAD, U_MIN_RAD
 from ..model.nominal import NominalModel
 from .adrc import ADRCController, adrc_gains
 from .base import Controller
@@ -82,8 +83,9 @@ class ProposedConfig:
         Set ``input_aware = false`` (and e.g. ``d_filter_s = 0.03``) for the paper's form.
     d_filter_s : float or 3 floats
         Low-pass time constant on d_hat, s (0 = none).
-    u_min, u_max : float or 3 floats, optional
-        Command range, rad.
+    u_min, u_max : float or 3 floats
+        Command range, rad from the kit's rest pose (:mod:`softtripod.model.angles`); default
+        ``U_MIN_RAD`` and ``U_MAX_RAD``, the servos' range (-30.14 to +84.28 deg).
     rate_max : float or 3 floats, optional
         Command rate limit, rad/s.
     differentiator : dict
@@ -98,8 +100,8 @@ class ProposedConfig:
     literal_eq9: bool = False
     input_aware: bool = True
     d_filter_s: Axis = 0.0
-    u_min: Axis | None = None
-    u_max: Axis | None = None
+    u_min: Axis = U_MIN_RAD
+    u_max: Axis = U_MAX_RAD
     rate_max: Axis | None = None
     differentiator: dict[str, Any] | None = None
 
@@ -121,8 +123,9 @@ class PIDConfig:
         Rule :func:`pid_gains_from_settling` (s, dimensionless, relative, relative, N).
     Kp, Ki, Kd, tau_f, tracking_time_s : float or 3 floats, optional
         Explicit values (1/s^2, 1/s^3, 1/s, s, s), overriding the rule.
-    u_min, u_max : float or 3 floats, optional
-        Command range, rad.
+    u_min, u_max : float or 3 floats
+        Command range, rad from the kit's rest pose (:mod:`softtripod.model.angles`); default
+        ``U_MIN_RAD`` and ``U_MAX_RAD``, the servos' range (-30.14 to +84.28 deg).
     rate_max : float or 3 floats, optional
         Command rate limit, rad/s.
     """
@@ -137,8 +140,8 @@ class PIDConfig:
     Kd: Axis | None = None
     tau_f: Axis | None = None
     tracking_time_s: Axis | None = None
-    u_min: Axis | None = None
-    u_max: Axis | None = None
+    u_min: Axis = U_MIN_RAD
+    u_max: Axis = U_MAX_RAD
     rate_max: Axis | None = None
 
     def __post_init__(self):
@@ -160,8 +163,9 @@ class SMCConfig:
         Rule :func:`smc_gains` (s, mm/s^2, mm, relative, relative).
     lam, K, phi : float or 3 floats, optional
         Explicit values (1/s, mm/s^2, mm/s), overriding the rule.
-    u_min, u_max : float or 3 floats, optional
-        Command range, rad.
+    u_min, u_max : float or 3 floats
+        Command range, rad from the kit's rest pose (:mod:`softtripod.model.angles`); default
+        ``U_MIN_RAD`` and ``U_MAX_RAD``, the servos' range (-30.14 to +84.28 deg).
     rate_max : float or 3 floats, optional
         Command rate limit, rad/s.
     differentiator : dict
@@ -176,8 +180,8 @@ class SMCConfig:
     lam: Axis | None = None
     K: Axis | None = None
     phi: Axis | None = None
-    u_min: Axis | None = None
-    u_max: Axis | None = None
+    u_min: Axis = U_MIN_RAD
+    u_max: Axis = U_MAX_RAD
     rate_max: Axis | None = None
     differentiator: dict[str, Any] | None = None
 
@@ -202,8 +206,9 @@ class ADRCConfig:
         Explicit gains (1/s^2, 1/s), overriding the rule.
     observer_bandwidth_rad_s : float, optional
         Explicit ESO bandwidth, rad/s.
-    u_min, u_max : float or 3 floats, optional
-        Command range, rad.
+    u_min, u_max : float or 3 floats
+        Command range, rad from the kit's rest pose (:mod:`softtripod.model.angles`); default
+        ``U_MIN_RAD`` and ``U_MAX_RAD``, the servos' range (-30.14 to +84.28 deg).
     rate_max : float or 3 floats, optional
         Command rate limit, rad/s.
     """
@@ -214,8 +219,8 @@ class ADRCConfig:
     Kp: Axis | None = None
     Kd: Axis | None = None
     observer_bandwidth_rad_s: float | None = None
-    u_min: Axis | None = None
-    u_max: Axis | None = None
+    u_min: Axis = U_MIN_RAD
+    u_max: Axis = U_MAX_RAD
     rate_max: Axis | None = None
 
     def __post_init__(self):
