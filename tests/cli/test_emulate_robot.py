@@ -47,7 +47,7 @@ def test_emulate_prints_endpoints_then_serves_both_protocols(protocol, serial):
             with NatNetClient(cfg) as client:
                 frame = client.read_frame(2.0)
                 assert frame is not None
-                assert np.allclose(frame.P_mm, [0.0, 30.0, 0.0], atol=0.5)
+                assert np.allclose(frame.P_mm, [0.0, 32.7, 0.0], atol=0.5)   # P at rest, u = 0
         drv = ServoDriver(ServoDriverConfig(protocol=protocol, endpoint=info["serial"],
                                             max_step_deg=30.0))
         with drv:
@@ -55,7 +55,7 @@ def test_emulate_prints_endpoints_then_serves_both_protocols(protocol, serial):
             time.sleep(0.8)
             with NatNetClient(cfg) as client:
                 frame = client.read_frame(2.0)
-            assert frame.P_mm[1] < 29.5           # the commanded angles lowered the plant
+            assert frame.P_mm[1] > 33.2           # the commanded angles (arm tips up) raised P
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
     finally:
@@ -71,7 +71,7 @@ def _robot_file(tmp_path, emulated, safe_pose_deg, duration_s=None):
     if duration_s is not None:
         loop["duration_s"] = duration_s
     data = {"model": "synthetic", **tables, "loop": loop,
-            "reference": {"kind": "steps", "steps": [[0.3, 0.0, 27.0, 0.0]]},   # 3 mm down
+            "reference": {"kind": "steps", "steps": [[0.3, 0.0, 29.7, 0.0]]},   # 3 mm below rest
             "controller": {"kind": "pid", "settling_time_s": 0.6}}
     path = tmp_path / "robot.toml"
     path.write_text(dumps_toml(data))
@@ -93,8 +93,8 @@ def test_a_signal_leaves_the_servos_at_the_safe_pose(tmp_path, signum):
                    or len(read_robot_log(tmp_path / "log.csv")["t_s"]) < 150):
                 assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read()
                 time.sleep(0.05)
-            # moved towards the set-point (u about 11 deg), away from the safe pose (board 175)
-            assert emulated.board.last_deg[1] < 173
+            # moved towards the set-point (u about -11 deg), away from the safe pose (board 98)
+            assert emulated.board.last_deg[1] < 96
             proc.send_signal(signum)
             out, err = proc.communicate(timeout=10)
         finally:
@@ -104,9 +104,9 @@ def test_a_signal_leaves_the_servos_at_the_safe_pose(tmp_path, signum):
         summary = json.loads(out.strip().splitlines()[-1])
         assert summary["stop_reason"] == "signal"
         end = time.monotonic() + 1.0
-        while emulated.board.last_deg.tolist() != [175.0, 175.0, 175.0] and time.monotonic() < end:
+        while emulated.board.last_deg.tolist() != [98.0, 98.0, 98.0] and time.monotonic() < end:
             time.sleep(0.01)
-        assert emulated.board.last_deg.tolist() == [175.0, 175.0, 175.0]
+        assert emulated.board.last_deg.tolist() == [98.0, 98.0, 98.0]   # 5 deg: floor(98.257)
         assert "servos at the safe pose" in err and "rate" in err
         log = read_robot_log(tmp_path / "log.csv")
         assert (log["event"] == "control").sum() == summary["cycles"]

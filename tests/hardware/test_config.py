@@ -1,5 +1,6 @@
 """Robot configuration files: strict loading, the example files, relative model paths."""
 
+import math
 from pathlib import Path
 
 import pytest
@@ -7,6 +8,7 @@ import pytest
 from softtripod.config import from_dict
 from softtripod.errors import ConfigError
 from softtripod.hardware.config import LoopConfig, ReferenceConfig, RobotConfig, load_robot_config
+from softtripod.model.angles import REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios" / "robot"
 
@@ -20,7 +22,15 @@ def test_example_files_load_and_build(name):
 
     cfg = load_robot_config(SCENARIOS / name)
     assert cfg.servo.protocol == name.split(".")[0]
-    build_controller(dict(cfg.controller), _load_model(cfg.model), cfg.loop.rate_hz)
+    # both boards on SOFA's mapping and limits (model.angles), the rest pose as the safe pose
+    assert cfg.servo.offset_deg == (REST_SERVO_DEG,) * 3 and cfg.servo.sign == (1, 1, 1)
+    assert cfg.servo.limits_deg == (math.degrees(U_MIN_RAD), math.degrees(U_MAX_RAD))
+    assert cfg.servo.safe_pose_deg == (0.0, 0.0, 0.0)
+    ctrl = build_controller(dict(cfg.controller), _load_model(cfg.model), cfg.loop.rate_hz)
+    assert (ctrl.u_min, ctrl.u_max) == (U_MIN_RAD, U_MAX_RAD)
+    # the set-points lie within a few mm of the rest point P0 ~ (0, 32.7, 0) mm
+    for _, *point in cfg.reference.steps:
+        assert abs(point[1] - 32.7) < 5.0 and abs(point[0]) < 2.0 and abs(point[2]) < 2.0
     from_dict(NatNetClientConfig, dict(cfg.mocap), "mocap")
     from_dict(ServoConfig, dict(cfg.servo_model), "servo_model")
 
@@ -57,6 +67,9 @@ def test_missing_file():
 def test_defaults():
     cfg = from_dict(RobotConfig, {"controller": {"kind": "pid"}})
     assert cfg.loop == LoopConfig() and cfg.reference == ReferenceConfig()
-    # the kit's mapping (board = 180 - u_deg) and the working range 0..60 deg
-    assert cfg.servo.offset_deg == (180.0, 180.0, 180.0) and cfg.servo.sign == (-1, -1, -1)
-    assert cfg.servo.limits_deg == (0.0, 60.0) and cfg.servo.safe_pose_deg == (0.0, 0.0, 0.0)
+    # SOFA's kit mapping (board = floor(REST_SERVO_DEG + u_deg): rest 93), its real-robot limits,
+    # and the rest pose as the safe pose (model.angles)
+    assert cfg.servo.offset_deg == (REST_SERVO_DEG,) * 3 and cfg.servo.sign == (1, 1, 1)
+    assert cfg.servo.limits_deg == (math.degrees(U_MIN_RAD), math.degrees(U_MAX_RAD))
+    assert cfg.servo.limits_deg == pytest.approx((-30.14, 84.28), abs=0.005)
+    assert cfg.servo.safe_pose_deg == (0.0, 0.0, 0.0)

@@ -5,20 +5,23 @@ import pytest
 
 from softtripod.errors import NonFiniteError, ProtocolError, ShapeError
 from softtripod.hardware.protocols import (
-    MEGAPI_ACK, KitProtocol, MegaPiProtocol, round_half_away)
+    MEGAPI_ACK, REST_BOARD_DEG, KitProtocol, MegaPiProtocol, floor_deg)
 
 
-def test_round_half_away_from_zero():
-    assert round_half_away([0.5, 1.5, 2.5, -0.5, 2.49]).tolist() == [1, 2, 3, -1, 2]
+def test_whole_degrees_are_the_floor_as_in_sofas_mapping():
+    # SOFA's SerialPortController: int(floor(degrees(angle))) + 179
+    assert floor_deg([0.5, 1.5, 2.99, -0.5, 93.999]).tolist() == [0, 1, 2, -1, 93]
+    assert floor_deg([92.9999999999, 93.0]).tolist() == [93, 93]    # degree-radian round trip
+    assert REST_BOARD_DEG == 93.0
 
 
 class TestKit:
     def test_frame_is_start_byte_then_three_angles(self):
         assert KitProtocol().encode([90, 120, 150]) == bytes([255, 90, 120, 150])
 
-    def test_angles_are_rounded_and_clamped_to_the_sketch_range(self):
-        assert KitProtocol().encode([59.4, 90.5, 200.0]) == bytes([0xFF, 60, 91, 180])
-        assert KitProtocol().encode([-10, 180.49, 60.5]) == bytes([0xFF, 60, 180, 61])
+    def test_angles_are_floored_and_clamped_to_the_sketch_range(self):
+        assert KitProtocol().encode([59.4, 90.5, 200.0]) == bytes([0xFF, 60, 90, 180])
+        assert KitProtocol().encode([-10, 180.49, 61.9]) == bytes([0xFF, 60, 180, 61])
 
     def test_custom_clamp(self):
         assert KitProtocol(min_deg=0, max_deg=170).encode([0, 175, 3]) == bytes([255, 0, 170, 3])
@@ -59,10 +62,10 @@ class TestMegaPi:
         frame = MegaPiProtocol.encode_servo(port=6, slot=2, angle_deg=90, idx=7)
         assert frame == bytes([0xFF, 0x55, 0x06, 0x07, 0x02, 0x0B, 0x06, 0x02, 0x5A])
 
-    def test_three_frames_with_configured_slots_rounded_and_clamped(self):
+    def test_three_frames_with_configured_slots_floored_and_clamped(self):
         proto = MegaPiProtocol(slots=((1, 1), (1, 2), (2, 1)))
         assert proto.encode([-3.0, 90.5, 181.0]).hex() == (
-            "ff550601020b010100" "ff550602020b01025b" "ff550603020b0201b4")
+            "ff550601020b010100" "ff550602020b01025a" "ff550603020b0201b4")
 
     def test_default_slots(self):
         assert MegaPiProtocol().encode([10, 20, 30]) == (
@@ -102,7 +105,7 @@ class TestMegaPi:
         bad_length = bytes.fromhex("ff55ff")
         good = MegaPiProtocol.encode_servo(7, 1, 45)
         out = dec.feed(b"\x00\x55" + other_device + unknown_slot + get_request + bad_length + good)
-        assert [o.tolist() for o in out] == [[90, 90, 45]]
+        assert [o.tolist() for o in out] == [[93, 93, 45]]    # the others still at rest (93)
         assert dec.frames_ignored == 3
         assert dec.bytes_discarded >= 3
 

@@ -14,7 +14,7 @@ from softtripod.hardware.robot_loop import run_robot
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
-TARGET = [0.0, 26.0, 0.0]     # 4 mm below the flat pose's 30 mm: positive angles lower P
+TARGET = [0.0, 36.7, 0.0]     # 4 mm above the rest pose's 32.7 mm: positive angles raise P
 
 
 def _config(emulated, tmp_path, protocol, controller, duration_s, **loop):
@@ -41,7 +41,7 @@ def test_loop_reaches_the_setpoint_and_logs_every_cycle(tmp_path, protocol, seri
         log = read_robot_log(tmp_path / "log.csv")
         # the last frames may still be in the pty or socket: give the board a moment to read them
         deadline = time.monotonic() + 1.0
-        while emulated.board.last_deg.tolist() != [180.0, 180.0, 180.0] and time.monotonic() < deadline:
+        while emulated.board.last_deg.tolist() != [93.0, 93.0, 93.0] and time.monotonic() < deadline:
             time.sleep(0.01)
         board_end = emulated.board.last_deg
     control = log["event"] == "control"
@@ -53,8 +53,8 @@ def test_loop_reaches_the_setpoint_and_logs_every_cycle(tmp_path, protocol, seri
     late = t > 2.0
     assert late.sum() > 30 and err[late].max() < 0.6   # within 0.6 mm of a 4 mm step after 1.7 s
     assert np.all(np.isfinite(log["u_applied_1_rad"]))
-    # after the run the servos went back to the safe pose (board 180: the flat pose, u = 0)
-    assert board_end.tolist() == [180.0, 180.0, 180.0]
+    # after the run the servos went back to the safe pose (board 93: the rest pose, u = 0)
+    assert board_end.tolist() == [93.0, 93.0, 93.0]
     assert summary.timing["compute_p99_us"] < 5000
 
 

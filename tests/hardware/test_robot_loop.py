@@ -13,6 +13,7 @@ from softtripod.hardware.replica import ServoReplica
 from softtripod.hardware.robot_log import read_robot_log
 from softtripod.hardware.robot_loop import RobotLoop, build_reference, timing_figures
 from softtripod.hardware.servo_driver import DriverState, ServoDriver
+from softtripod.model.angles import REST_SERVO_DEG
 from softtripod.simulation.servo import ServoModel
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(30)]
@@ -42,8 +43,9 @@ def test_every_cycle_is_logged_with_increasing_times(tmp_path, scripted_mocap, r
     assert np.all(np.diff(log["frame"][control]) > 0)
     assert np.allclose(log["ref_y_mm"][control], 32.0)
     assert np.allclose(log["error_mm"][control], 2.0)
-    # the controller's command (0.02 rad) is written in whole degrees (1 degree)
-    assert np.allclose(log["u_sent_1_rad"][control], np.radians(1.0))
+    # the controller's command (0.02 rad = 1.15 deg) is written in whole board degrees, floored as
+    # SOFA maps them (94.40 -> 94), and logged as the angle that degree holds (0.74 deg)
+    assert np.allclose(log["u_sent_1_rad"][control], np.radians(94 - REST_SERVO_DEG))
     assert loop.driver.state is DriverState.CLOSED
     assert 150 < summary.timing["rate_hz"] < 230
 
@@ -55,9 +57,12 @@ def test_u_applied_is_the_replica_at_the_capture_time(tmp_path, scripted_mocap, 
     loop = _loop(tmp_path, ctrl, scripted_mocap(lambda t: REST, rate_hz=100.0), replica=replica,
                  duration_s=0.3)
     loop.run()
-    # first cycle: nothing sent yet but the safe pose; afterwards the previous command (rounded)
+    # the 5 warm-up steps see zeros; the first cycle: nothing sent yet but the safe pose (u = 0:
+    # board 93, -0.257 deg); afterwards the previous command on the board's grid (0.1 rad =
+    # 5.73 deg: board 98.99 -> 98, 4.74 deg)
     assert np.allclose(ctrl.steps[0][2], 0.0)
-    assert np.allclose(ctrl.steps[-1][2], np.radians(6.0))
+    assert np.allclose(ctrl.steps[5][2], np.radians(93 - REST_SERVO_DEG))
+    assert np.allclose(ctrl.steps[-1][2], np.radians(98 - REST_SERVO_DEG))
     assert ctrl.resets[-1][1] == 0.0 and np.allclose(ctrl.resets[-1][0], REST)
 
 

@@ -11,6 +11,7 @@ from softtripod.hardware.config import ServoDriverConfig
 from softtripod.hardware.servo_driver import (
     DriverState, SerialLinkError, ServoDriver, board_from_rad, rad_from_board)
 from softtripod.hardware.servo_emulator import ServoBoardEmulator
+from softtripod.model.angles import REST_SERVO_DEG
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(30)]
 
@@ -49,32 +50,35 @@ def test_mapping_round_trip():
 def test_open_goes_to_safe_pose_and_close_returns_there(board):
     protocol, emulator, received = board
     drv = _driver(protocol, emulator.endpoint, safe_pose_deg=(10.0, 0.0, 0.0), max_step_deg=90)
-    assert np.allclose(np.degrees(drv.open()), [10, 0, 0])
+    # default mapping, SOFA's: board = floor(u_deg + 93.257) (the rest pose at 93); the driver
+    # reports the angles the servos hold there (10 deg -> 103 -> 9.743 deg)
+    assert np.allclose(np.degrees(drv.open()) + REST_SERVO_DEG, [103, 93, 93])
     assert drv.state is DriverState.OPEN
-    # default mapping, the kit's: board = 180 - u_deg (the flat pose at 180)
-    assert _wait(lambda: received and received[-1].tolist() == [170, 180, 180])
-    drv.send(np.radians([40.0, 50.0, -20.0]))      # -20: outside the travel, clamped to 0
-    assert _wait(lambda: received and received[-1].tolist() == [140, 130, 180])
+    assert _wait(lambda: received and received[-1].tolist() == [103, 93, 93])
+    drv.send(np.radians([40.0, 50.0, -40.0]))      # -40: below the -30.14 deg limit: board 63
+    assert _wait(lambda: received and received[-1].tolist() == [133, 143, 63])
     drv.close()
     assert drv.state is DriverState.CLOSED
-    assert _wait(lambda: received and received[-1].tolist() == [170, 180, 180])
+    assert _wait(lambda: received and received[-1].tolist() == [103, 93, 93])
     drv.close()  # idempotent
 
 
-def test_limits_rate_and_rounding_are_applied_in_whole_degrees(board):
+def test_limits_floor_and_rate_are_applied_in_whole_degrees(board):
     protocol, emulator, received = board
     drv = _driver(protocol, emulator.endpoint, limits_deg=(-2.5, 45.5), max_step_deg=10.7,
-                  safe_pose_deg=(20.0, 20.0, 20.0), offset_deg=(170.0, 170.0, 170.0),
+                  safe_pose_deg=(20.0, 20.0, 20.0), offset_deg=(100.0, 100.0, 100.0),
                   watchdog_s=5.0)
     with drv:
         sent = [np.degrees(drv.send(np.radians([100.0, -100.0, 3.4]))) for _ in range(6)]
         assert np.allclose(sent[0], [30, 10, 10])       # rate limit: floor(10.7) = 10 degrees
-        assert np.allclose(sent[1], [40, 0, 3])         # 3.4 -> whole degree 3
-        assert np.allclose(sent[2], [45, -2, 3])        # -2.5 -> the whole degree inside
-        assert np.allclose(sent[-1], [45, -2, 3])       # 45.5 -> floor to the whole degree inside
+        assert np.allclose(sent[1], [40, 0, 3])         # 3.4 -> floor: whole degree 3
+        # the limits go through the same floor as the commands (SOFA's mapping): 45.5 -> 45,
+        # and -2.5 -> -3, the lower limit's board degree (97.5 -> 97)
+        assert np.allclose(sent[2], [45, -3, 3])
+        assert np.allclose(sent[-1], [45, -3, 3])
         assert drv.commands_limited == 6
-        assert _wait(lambda: received and received[-1].tolist() == [125, 172, 167])
-        assert np.allclose(drv.last_board_deg, [125, 172, 167])
+        assert _wait(lambda: received and received[-1].tolist() == [145, 97, 103])
+        assert np.allclose(drv.last_board_deg, [145, 97, 103])
 
 
 def test_sign_and_offset_mapping_reaches_the_board():
@@ -88,6 +92,10 @@ def test_sign_and_offset_mapping_reaches_the_board():
             u = drv.send(np.radians([20.0, 20.0, 20.0]))
             assert np.allclose(np.degrees(u), [20, 20, 20])
             assert _wait(lambda: received and received[-1].tolist() == [130, 110, 120])
+            # the floor acts on board degrees: with sign -1 it rounds u up (129.6 -> 129 = 21 deg)
+            u = drv.send(np.radians([20.4, 20.4, 20.4]))
+            assert np.allclose(np.degrees(u), [21, 20, 20])
+            assert _wait(lambda: received and received[-1].tolist() == [129, 110, 120])
 
 
 def test_bad_commands_raise_and_keep_the_last_command(board):
@@ -121,7 +129,7 @@ def test_watchdog_holds_and_reports_a_stall_then_recovers(board):
         assert stalls and stalls[0] >= 0.08
         assert drv.watchdog_trips == 1
         assert _wait(lambda: emulator.frames_received > n)
-        assert received[-1].tolist() == [174, 180, 180]  # holding the last command
+        assert received[-1].tolist() == [99, 93, 93]  # holding the last command (6 deg: 99.257)
         drv.send(np.radians([6.0, 0.0, 0.0]))
         assert not drv.stalled
 
@@ -145,8 +153,9 @@ def test_loop_url_echo_is_exact():
     assert port.read(100) == b""  # the driver drained the echo of the safe-pose frame
     port.timeout = 0
     drv._drain_replies = lambda: None  # keep the echo for inspection
-    drv.send(np.radians([12.0, -7.0, 20.4]))   # board 180 - u: -7 is clamped to 0, 20.4 rounds
-    assert port.read(100) == bytes([255, 168, 180, 160])
+    # board floor(u + 93.257): 12 -> 105, -40 below the limit -> 63, 20.4 -> 113.66 -> 113
+    drv.send(np.radians([12.0, -40.0, 20.4]))
+    assert port.read(100) == bytes([255, 105, 63, 113])
     drv.close()
 
 

@@ -10,12 +10,14 @@ from softtripod.hardware.config import ServoDriverConfig
 from softtripod.hardware.emulated_robot import (EMULATED_REST_POSITION_MM, EmulatedRobot,
                                                 build_emulated_plant)
 from softtripod.hardware.virtual_robot import VirtualRobot
-from softtripod.simulation.servo import ServoModel
+from softtripod.simulation.servo import ServoConfig, ServoModel
 
 
 def test_commands_move_the_plant_in_real_time():
     plant, dt = build_emulated_plant("nominal", mismatch=False)
-    robot = VirtualRobot(plant, ServoModel(), offset_deg=(90, 90, 90), sign=(1, -1, 1), dt_s=dt)
+    # the board holds whole degrees: a servo model without its own grid holds exactly their angles
+    robot = VirtualRobot(plant, ServoModel(ServoConfig(resolution_rad=0.0)), offset_deg=(90, 90, 90),
+                         sign=(1, -1, 1), dt_s=dt)
     P0 = robot.reset()
     assert np.allclose(P0, EMULATED_REST_POSITION_MM)
     robot.command([100.0, 80.0, 100.0])       # +10 degrees on every servo (servo 2 is reversed)
@@ -24,7 +26,7 @@ def test_commands_move_the_plant_in_real_time():
         time.sleep(0.01)
         markers = robot.markers()
     assert markers.shape == (3, 3)
-    assert robot.position[1] < P0[1] - 0.5    # positive angles (the working direction) lower P
+    assert robot.position[1] > P0[1] + 0.5    # positive angles (arm tips up, model.angles) raise P
     assert np.allclose(robot.applied_rad, np.radians(10.0), atol=np.radians(0.5))
     assert robot.commands_received == 1 and robot.lag_s < 0.05
 

@@ -16,23 +16,25 @@ from .emulated_robot import EMULATED_REST_POSITION_MM, EmulatedRobot, build_emul
 from .protocols import (KIT_BAUDRATE, KIT_MAX_DEG, KIT_MIN_DEG, KIT_START_BYTE, MEGAPI_ACK,
                         MEGAPI_ACTION_RUN, MEGAPI_BAUDRATE, MEGAPI_DEFAULT_SLOTS,
                         MEGAPI_DEVICE_SERVO, MEGAPI_HEADER, MEGAPI_RUN_LENGTH, KitDecoder,
-                        KitProtocol, MegaPiDecoder, MegaPiProtocol, round_half_away)
+                        KitProtocol, MegaPiDecoder, MegaPiProtocol, REST_BOARD_DEG, floor_deg)
 from .replica import ServoReplica
 from .robot_log import LOG_COLUMNS, RobotLog, read_robot_log
 from .robot_loop import (LoopSummary, RobotLoop, build_reference, check_link_budget, run_robot,
                          timing_figures)
-from .servo_driver import DriverState, SerialLinkError, ServoDriver, board_from_rad, rad_from_board
+from .servo_driver import (DriverState, SerialLinkError, ServoDriver, board_from_rad, rad_from_board,
+                           whole_board_from_rad)
 from .servo_emulator import ServoBoardEmulator
 from .virtual_robot import VirtualRobot
 
 __all__ = [
     "ServoDriverConfig", "LoopConfig", "ReferenceConfig", "CalibrationConfig", "RobotConfig",
     "load_robot_config", "calibrate_robot", "transform_toml",
-    "KitProtocol", "KitDecoder", "MegaPiProtocol", "MegaPiDecoder", "round_half_away",
+    "KitProtocol", "KitDecoder", "MegaPiProtocol", "MegaPiDecoder", "floor_deg",
     "KIT_START_BYTE", "KIT_MIN_DEG", "KIT_MAX_DEG", "KIT_BAUDRATE", "MEGAPI_HEADER",
     "MEGAPI_ACTION_RUN", "MEGAPI_DEVICE_SERVO", "MEGAPI_RUN_LENGTH", "MEGAPI_ACK",
-    "MEGAPI_BAUDRATE", "MEGAPI_DEFAULT_SLOTS",
+    "MEGAPI_BAUDRATE", "MEGAPI_DEFAULT_SLOTS", "REST_BOARD_DEG",
     "ServoDriver", "DriverState", "SerialLinkError", "board_from_rad", "rad_from_board",
+    "whole_board_from_rad",
     "ServoBoardEmulator", "VirtualRobot", "EmulatedRobot", "build_emulated_plant",
     "EMULATED_REST_POSITION_MM", "ServoReplica", "RobotLog", "read_robot_log", "LOG_COLUMNS",
     "RobotLoop", "LoopSummary", "run_robot", "build_reference", "timing_figures",

@@ -8,15 +8,15 @@ A robot configuration file (``softtripod robot CONFIG.toml``) has the tables ``[
 :func:`softtripod.control.factory.build_controller`), plus the top-level key ``model`` ("paper" or
 the path of a model TOML). Every error names the dotted key (:func:`softtripod.config.from_dict`).
 
-Angles: the driver's limits, step and safe pose are in degrees of the package's servo angle
-(:mod:`softtripod.model.frame`: from the neutral, flat pose, positive in the kit's working direction,
-arm tip towards the centre, P comes down); ``offset_deg`` and ``sign`` map them to board degrees:
-``board = offset_deg + sign * u_deg``. The defaults (offset 180, sign -1: board = 180 - u_deg) are
-the kit's, whose firmware allows board 60..180 = u from 120 deg down to 0. Which board degree is the
-flat pose depends on how the horns were mounted on the servo shafts: calibrate ``offset_deg`` and
-``sign`` on each robot (command the flat pose, check the plate is flat and that a positive angle
-lowers P). The default limits, 0..60 deg, are the working range of
-:class:`softtripod.simulation.servo.ServoConfig`.
+Angles: the driver's limits, step and safe pose are in degrees of the package's servo angle u
+(:mod:`softtripod.model.angles`: from the kit's rest pose, arm horizontal and pointing outwards,
+positive when the arm tip turns up and P rises); ``offset_deg`` and ``sign`` map them to board
+degrees: ``board = floor(offset_deg + sign * u_deg)``. The defaults (offset ``REST_SERVO_DEG`` =
+93.257, sign +1) are SOFA's kit mapping ``floor(degrees(angleIn)) + 179``: rest = board 93, the
+limits (``U_MIN_RAD``, ``U_MAX_RAD`` = -30.14, +84.28 deg, the default ``limits_deg``) = 63 and
+177, on the kit and on the MegaPi alike. A robot whose horns sit on the servo shafts at another
+spline tooth, or the other way round, needs its own ``offset_deg`` and ``sign``: docs/hardware.md
+("Calibrating the servo mapping") tells how to find them.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 from ..config import from_dict, load_toml
 from ..errors import ConfigError
+from ..model.angles import _FLOOR_EPS_DEG, REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD
 from .protocols import KIT_MAX_DEG, KIT_MIN_DEG, MEGAPI_DEFAULT_SLOTS, KitProtocol, MegaPiProtocol
 
 __all__ = ["ServoDriverConfig", "LoopConfig", "ReferenceConfig", "CalibrationConfig", "RobotConfig",
@@ -56,22 +57,23 @@ class ServoDriverConfig:
     baudrate : int
         Serial speed, baud (both boards: 115200).
     offset_deg : three floats
-        Board degrees of the neutral (flat) pose u = 0, per servo; default 180, the kit's (set by
-        how the horns were mounted: calibrate it).
+        Unrounded board degrees of the rest pose u = 0, per servo; default ``REST_SERVO_DEG`` of
+        :mod:`softtripod.model.angles` (93.257: board degree 93), SOFA's kit mapping (set by how
+        the horns were mounted: calibrate it).
     sign : three ints (+1 or -1)
-        Board degrees per degree of u (the working direction, in which P comes down), per servo;
-        default -1, the kit's (board = 180 - u_deg).
+        Board degrees per degree of u (u > 0: arm tip up, P rises), per servo; default +1. The
+        floor acts on board degrees, so with -1 commands are rounded up in u.
     slots : three (port, slot) pairs
         MegaPi only: where servos 1..3 are plugged.
     limits_deg : (min, max)
-        Allowed package angle, degrees from the neutral pose (default 0..60, the servo model's
-        working range; negative angles are outside the kit's travel); commands outside are
-        clamped.
+        Allowed package angle, degrees from the rest pose; default (-30.14, +84.28), SOFA's limits
+        on the real robot (``U_MIN_RAD``, ``U_MAX_RAD``: board 63 and 177 by default); commands
+        outside are clamped.
     max_step_deg : float
         Largest change of a servo angle in one command, degrees (rate limit per command).
     safe_pose_deg : three floats
         Package angles of the safe pose (reached on exit, on errors and on signals), degrees
-        within ``limits_deg``; default 0, the flat, unstressed pose.
+        within ``limits_deg``; default 0, the kit's rest pose (arms horizontal).
     watchdog_s : float
         When no command arrives for this long, the driver re-sends the last safe command, reports
         a stall, and keeps holding until commands resume, s.
@@ -86,10 +88,10 @@ class ServoDriverConfig:
     protocol: Literal["kit", "megapi"] = "kit"
     endpoint: str = ""
     baudrate: int = 115200
-    offset_deg: Triple = (180.0, 180.0, 180.0)
-    sign: tuple[int, int, int] = (-1, -1, -1)
+    offset_deg: Triple = (REST_SERVO_DEG,) * 3
+    sign: tuple[int, int, int] = (1, 1, 1)
     slots: tuple[tuple[int, int], tuple[int, int], tuple[int, int]] = MEGAPI_DEFAULT_SLOTS
-    limits_deg: tuple[float, float] = (0.0, 60.0)
+    limits_deg: tuple[float, float] = (math.degrees(U_MIN_RAD), math.degrees(U_MAX_RAD))
     max_step_deg: float = 6.0
     safe_pose_deg: Triple = (0.0, 0.0, 0.0)
     watchdog_s: float = 0.25
@@ -129,8 +131,9 @@ class ServoDriverConfig:
         proto = self.board_protocol()
         for i in range(3):
             for u in (low, high):
-                board = self.offset_deg[i] + self.sign[i] * u
-                if not proto.min_deg - 1e-9 <= board <= proto.max_deg + 1e-9:
+                # whole degrees as the driver sends them (servo_driver.whole_board_from_rad)
+                board = math.floor(self.offset_deg[i] + self.sign[i] * u + _FLOOR_EPS_DEG)
+                if not proto.min_deg <= board <= proto.max_deg:
                     raise ValueError(
                         f"The 'limits_deg' parameter of {owner} must map inside the board's range "
                         f"[{proto.min_deg}, {proto.max_deg}] degrees; servo {i + 1} reaches {board:g}")
@@ -251,8 +254,8 @@ class CalibrationConfig:
     Parameters
     ----------
     poses_deg : list of three floats
-        Servo poses to visit, package degrees from the neutral pose; at least three whose P are
-        not collinear.
+        Servo poses to visit, package degrees from the rest pose (:mod:`softtripod.model.angles`);
+        at least three whose P are not collinear.
     points_mm : list of three floats
         Where P lies in the robot frame at each pose, mm (measured with a ruler or a jig, or
         predicted by a model, whose error then shows in the residuals).

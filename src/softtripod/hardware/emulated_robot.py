@@ -16,14 +16,15 @@ import dataclasses
 import numpy as np
 
 from .config import ServoDriverConfig
+from .servo_driver import whole_board_from_rad
 from .servo_emulator import ServoBoardEmulator
 from .virtual_robot import VirtualRobot
 
 __all__ = ["EmulatedRobot", "build_emulated_plant", "EMULATED_REST_POSITION_MM"]
 
-#: Rest position of the emulated nominal plant at the neutral pose, mm: the centre of the
-#: rigidified top piece of the kit (NOTES.md, "The robot").
-EMULATED_REST_POSITION_MM = (0.0, 30.0, 0.0)
+#: Rest position of the emulated nominal plant at the kit's rest pose u = 0
+#: (:mod:`softtripod.model.angles`), mm: about where the FEM tripod holds P there.
+EMULATED_REST_POSITION_MM = (0.0, 32.7, 0.0)
 
 
 def build_emulated_plant(kind: str = "nominal", mismatch: bool = True):
@@ -83,7 +84,9 @@ class EmulatedRobot:
     latency_s : float
         Capture latency the NatNet emulator simulates, s.
     servo_model : softtripod.simulation.servo.ServoModel or None
-        The servos between board and plant (default: an SG90 model).
+        The servos between board and plant (default: an SG90 model without its own grid,
+        ``resolution_rad = 0``: the board already holds whole board degrees, which the virtual
+        robot maps to the angles they hold, for any calibration).
     dt_s : float
         Integration step of the plant, s.
     transform : softtripod.hardware.natnet.CaptureTransform or None
@@ -113,20 +116,21 @@ class EmulatedRobot:
         self.robot = self.board = self.natnet = None
 
     def start(self) -> "EmulatedRobot":
-        """Reset the plant at the neutral pose and start both emulators; returns self."""
-        from ..simulation.servo import ServoModel
+        """Reset the plant at the rest pose u = 0 and start both emulators; returns self."""
+        from ..simulation.servo import ServoConfig, ServoModel
         from .natnet import NatNetServerEmulator
 
         servo = self.servo or ServoDriverConfig()
         if not isinstance(servo, ServoDriverConfig):
             raise TypeError("The 'servo' parameter of EmulatedRobot must be a ServoDriverConfig; "
                             f"got {type(servo).__name__}")
-        model = self.servo_model or ServoModel()
+        model = self.servo_model or ServoModel(ServoConfig(resolution_rad=0.0))
         self.robot = VirtualRobot(self.plant, model, offset_deg=servo.offset_deg, sign=servo.sign,
                                   dt_s=self.dt_s)
         self.robot.reset(np.zeros(3))
+        rest_board = whole_board_from_rad(np.zeros(3), servo.offset_deg, servo.sign)
         self.board = ServoBoardEmulator(servo.board_protocol(), self.serial_endpoint,
-                                        self.robot.command, initial_deg=servo.offset_deg)
+                                        self.robot.command, initial_deg=rest_board)
         self.natnet = NatNetServerEmulator(self.robot.markers, rate_hz=self.rate_hz,
                                            address=self.natnet_address,
                                            command_port=self.command_port,

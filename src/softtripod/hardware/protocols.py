@@ -1,8 +1,12 @@
 """Byte-exact encoders and streaming decoders of the two servo-board protocols.
 
 Both protocols carry whole servo degrees (board degrees, 0..180), so this module is one of the few
-places where degrees appear (the driver maps the package's rad from the neutral pose to board
-degrees, see :mod:`softtripod.hardware.servo_driver`).
+places where degrees appear (the driver maps the package's u, rad from the kit's rest pose, to
+board degrees, see :mod:`softtripod.hardware.servo_driver` and :mod:`softtripod.model.angles`:
+with the default calibration the rest pose is board degree 93 and the limits 63 and 177 on both
+boards). Fractional degrees become whole ones by the floor, as in SOFA's ``SerialPortController``
+(``int(floor(degrees(angle))) + 179``), so that encoding a board-degree value here agrees with
+SOFA's mapping.
 
 * :class:`KitProtocol`: the tripod kit's Arduino sketch (NOTES.md, "Real-robot link"): 115200 baud,
   one frame per command, the byte 255 followed by three angle bytes, each clamped to the sketch's
@@ -23,12 +27,13 @@ import numpy as np
 
 from .._validation import as_vector
 from ..errors import ProtocolError
+from ..model.angles import _FLOOR_EPS_DEG, servo_deg_from_u
 
 __all__ = [
     "KIT_START_BYTE", "KIT_MIN_DEG", "KIT_MAX_DEG", "KIT_BAUDRATE",
     "MEGAPI_HEADER", "MEGAPI_ACTION_RUN", "MEGAPI_DEVICE_SERVO", "MEGAPI_RUN_LENGTH",
-    "MEGAPI_ACK", "MEGAPI_BAUDRATE", "MEGAPI_DEFAULT_SLOTS",
-    "KitProtocol", "KitDecoder", "MegaPiProtocol", "MegaPiDecoder", "round_half_away",
+    "MEGAPI_ACK", "MEGAPI_BAUDRATE", "MEGAPI_DEFAULT_SLOTS", "REST_BOARD_DEG",
+    "KitProtocol", "KitDecoder", "MegaPiProtocol", "MegaPiDecoder", "floor_deg",
 ]
 
 #: First byte of every kit frame.
@@ -55,10 +60,16 @@ MEGAPI_DEFAULT_SLOTS = ((6, 1), (6, 2), (7, 1))
 #: Servo degrees the Makeblock firmware accepts.
 MEGAPI_MIN_DEG = 0
 MEGAPI_MAX_DEG = 180
+#: Board degree of the kit's rest pose u = 0 on both boards with the default calibration (93,
+#: :func:`softtripod.model.angles.servo_deg_from_u`); the decoders' servos start there.
+REST_BOARD_DEG = float(servo_deg_from_u(0.0))
 
 
-def round_half_away(values) -> np.ndarray:
-    """Round to whole degrees, halves away from zero (not NumPy's round-half-to-even).
+def floor_deg(values) -> np.ndarray:
+    """Whole degrees as the kit's SOFA mapping makes them: the floor (93.9 -> 93, -0.5 -> -1).
+
+    A value within 1e-9 degree below a whole degree counts as that degree (the tolerance of
+    :func:`softtripod.model.angles.servo_deg_from_u`, for degrees that went through radians).
 
     Parameters
     ----------
@@ -70,8 +81,7 @@ def round_half_away(values) -> np.ndarray:
     ndarray of int
         Whole degrees.
     """
-    v = np.asarray(values, dtype=float)
-    return (np.sign(v) * np.floor(np.abs(v) + 0.5)).astype(int)
+    return np.floor(np.asarray(values, dtype=float) + _FLOOR_EPS_DEG).astype(int)
 
 
 def _angles(angles_deg, owner: str) -> np.ndarray:
@@ -100,8 +110,8 @@ class KitProtocol:
                              f"0 <= min_deg < max_deg <= 254; got {self.min_deg}, {self.max_deg}")
 
     def clamp(self, angles_deg) -> np.ndarray:
-        """Whole board degrees the sketch would apply: rounded, then clamped to [min_deg, max_deg]."""
-        a = round_half_away(_angles(angles_deg, "KitProtocol.clamp"))
+        """Whole board degrees the sketch would apply: floored, then clamped to [min_deg, max_deg]."""
+        a = floor_deg(_angles(angles_deg, "KitProtocol.clamp"))
         return np.clip(a, self.min_deg, self.max_deg)
 
     def encode(self, angles_deg) -> bytes:
@@ -110,7 +120,7 @@ class KitProtocol:
         Parameters
         ----------
         angles_deg : array_like, shape (3,)
-            Board degrees (finite); rounded half away from zero and clamped to the sketch's range.
+            Board degrees (finite); floored (:func:`floor_deg`) and clamped to the sketch's range.
 
         Returns
         -------
@@ -119,7 +129,7 @@ class KitProtocol:
         """
         return bytes([KIT_START_BYTE, *self.clamp(angles_deg).tolist()])
 
-    def decoder(self, initial_deg=(90.0, 90.0, 90.0)) -> "KitDecoder":
+    def decoder(self, initial_deg=(REST_BOARD_DEG,) * 3) -> "KitDecoder":
         """A fresh streaming decoder (``initial_deg`` is ignored: every kit frame sets all servos).
 
         Parameters
@@ -212,8 +222,8 @@ class MegaPiProtocol:
         object.__setattr__(self, "slots", slots)
 
     def clamp(self, angles_deg) -> np.ndarray:
-        """Whole board degrees the firmware would apply: rounded, then clamped to [0, 180]."""
-        a = round_half_away(_angles(angles_deg, "MegaPiProtocol.clamp"))
+        """Whole board degrees the firmware would apply: floored, then clamped to [0, 180]."""
+        a = floor_deg(_angles(angles_deg, "MegaPiProtocol.clamp"))
         return np.clip(a, self.min_deg, self.max_deg)
 
     @staticmethod
@@ -249,13 +259,13 @@ class MegaPiProtocol:
         Parameters
         ----------
         angles_deg : array_like, shape (3,)
-            Board degrees (finite); rounded half away from zero and clamped to 0..180.
+            Board degrees (finite); floored (:func:`floor_deg`) and clamped to 0..180.
         """
         angles = self.clamp(angles_deg)
         return b"".join(self.encode_servo(port, slot, int(a), idx=i + 1)
                         for i, ((port, slot), a) in enumerate(zip(self.slots, angles)))
 
-    def decoder(self, initial_deg=(90.0, 90.0, 90.0)) -> "MegaPiDecoder":
+    def decoder(self, initial_deg=(REST_BOARD_DEG,) * 3) -> "MegaPiDecoder":
         """A fresh streaming decoder whose servos start at ``initial_deg`` (board degrees, (3,))."""
         return MegaPiDecoder(self, initial_deg)
 
@@ -278,7 +288,7 @@ class MegaPiDecoder:
     #: Longest payload a Makeblock frame may declare (the firmware's buffer is 52 bytes).
     MAX_LENGTH = 48
 
-    def __init__(self, protocol: MegaPiProtocol, initial_deg=(90.0, 90.0, 90.0)):
+    def __init__(self, protocol: MegaPiProtocol, initial_deg=(REST_BOARD_DEG,) * 3):
         self.protocol = protocol
         self.angles_deg = as_vector(initial_deg, "initial_deg", "MegaPiDecoder", size=3).copy()
         self._index = {s: i for i, s in enumerate(protocol.slots)}

@@ -10,7 +10,14 @@ Safety lives here, not only in the controller (the controller may be wrong, the 
   manager (or in ``try/finally``) so that exceptions and signals end at the safe pose too
   (:func:`softtripod.hardware.robot_loop.run_robot` turns SIGINT/SIGTERM into a clean stop).
 
-Angle mapping per servo i: ``board_deg = offset_deg[i] + sign[i] * degrees(u_i)``.
+Angle mapping per servo i (:mod:`softtripod.model.angles`: u from the kit's rest pose, positive
+with the arm tip up): ``board_deg = floor(offset_deg[i] + sign[i] * degrees(u_i))``. With the
+default calibration (offset ``REST_SERVO_DEG`` = 93.257, sign +1) this is SOFA's kit mapping
+``floor(degrees(angleIn)) + 179`` (:func:`~softtripod.model.angles.servo_deg_from_u`): u = 0 is
+board degree 93, the limits 63 and 177, and the MegaPi takes the same degrees. The floor acts on
+board degrees, so with sign -1 (a horn mounted the other way round) a command is rounded up in u:
+board degree b holds u = offset_deg - b degrees, the upper end of the commands that map to it
+(with sign +1, the lower end). Either way :func:`rad_from_board` gives the angle the servo holds.
 """
 
 from __future__ import annotations
@@ -26,10 +33,12 @@ import serial
 
 from .._validation import as_vector
 from ..errors import HardwareTimeout, NotResetError, SofttripodError
+from ..model.angles import _FLOOR_EPS_DEG
 from .config import ServoDriverConfig
 from .protocols import MEGAPI_ACK
 
-__all__ = ["DriverState", "SerialLinkError", "ServoDriver", "board_from_rad", "rad_from_board"]
+__all__ = ["DriverState", "SerialLinkError", "ServoDriver", "board_from_rad", "whole_board_from_rad",
+           "rad_from_board"]
 
 
 class SerialLinkError(SofttripodError, ConnectionError):
@@ -50,24 +59,44 @@ def board_from_rad(u_rad, offset_deg, sign) -> np.ndarray:
     Parameters
     ----------
     u_rad : array_like, shape (..., 3)
-        Package servo angles, rad from the neutral pose.
+        Package servo angles, rad from the kit's rest pose (:mod:`softtripod.model.angles`).
     offset_deg : array_like, shape (3,)
-        Board degrees of the neutral pose.
+        Unrounded board degrees of the rest pose (default calibration: ``REST_SERVO_DEG``).
     sign : array_like, shape (3,)
-        +1 or -1 per servo.
+        +1 or -1 per servo: board degrees per degree of u (+1 by default).
     """
     return np.asarray(offset_deg, float) + np.asarray(sign, float) * np.degrees(np.asarray(u_rad, float))
 
 
+def whole_board_from_rad(u_rad, offset_deg, sign) -> np.ndarray:
+    """Whole board degrees a command is sent as: the floor of :func:`board_from_rad` (float array).
+
+    With ``offset_deg = REST_SERVO_DEG`` and ``sign = +1`` this equals
+    :func:`softtripod.model.angles.servo_deg_from_u` exactly (SOFA's ``floor(deg) + 179``); with
+    sign -1 the floor on board degrees rounds u up (see the module's notes).
+
+    Parameters
+    ----------
+    u_rad : array_like, shape (..., 3)
+        Package servo angles, rad from the kit's rest pose.
+    offset_deg, sign : array_like, shape (3,)
+        The calibration, as in :func:`board_from_rad`.
+    """
+    return np.floor(board_from_rad(u_rad, offset_deg, sign) + _FLOOR_EPS_DEG)
+
+
 def rad_from_board(board_deg, offset_deg, sign) -> np.ndarray:
     """Inverse of :func:`board_from_rad`: package angles (rad) of board degrees.
+
+    Of a whole board degree, the angle the servo holds there; with the default calibration
+    :func:`softtripod.model.angles.u_from_servo_deg` (byte 93 holds radians(93 - 93.257)).
 
     Parameters
     ----------
     board_deg : array_like, shape (..., 3)
         Board degrees.
     offset_deg : array_like, shape (3,)
-        Board degrees of the neutral pose.
+        Unrounded board degrees of the rest pose.
     sign : array_like, shape (3,)
         +1 or -1 per servo.
     """
@@ -153,9 +182,11 @@ class ServoDriver:
                                   "port or a pyserial URL; got ''")
         self._protocol = cfg.board_protocol()
         off, sgn = np.asarray(cfg.offset_deg, float), np.asarray(cfg.sign, float)
-        ends = np.stack([board_from_rad(math.radians(v), off, sgn) for v in cfg.limits_deg])
-        self._board_min = np.maximum(np.ceil(ends.min(axis=0) - 1e-9), self._protocol.min_deg)
-        self._board_max = np.minimum(np.floor(ends.max(axis=0) + 1e-9), self._protocol.max_deg)
+        # The limits go through the same floor as every command, so that clamping whole board
+        # degrees to these ends equals sending floor(mapping(clip(u, limits))): 63 and 177 by default.
+        ends = np.stack([whole_board_from_rad(math.radians(v), off, sgn) for v in cfg.limits_deg])
+        self._board_min = np.maximum(ends.min(axis=0), self._protocol.min_deg)
+        self._board_max = np.minimum(ends.max(axis=0), self._protocol.max_deg)
         self._max_step = float(math.floor(cfg.max_step_deg + 1e-9))
         try:
             self._port = serial.serial_for_url(cfg.endpoint, baudrate=cfg.baudrate, timeout=0,
@@ -244,17 +275,17 @@ class ServoDriver:
 
     # ----------------------------------------------------------------- commands
     def send(self, u_rad) -> np.ndarray:
-        """Write one command: clamp to the limits, rate-limit, round to whole degrees.
+        """Write one command: clamp to the limits, floor to whole board degrees, rate-limit.
 
         Parameters
         ----------
         u_rad : array_like, shape (3,)
-            Package servo angles, rad from the neutral pose.
+            Package servo angles, rad from the kit's rest pose (:mod:`softtripod.model.angles`).
 
         Returns
         -------
         ndarray, shape (3,)
-            The angles actually commanded (rad), after limits and rounding.
+            The angles actually commanded (rad), after limits and the floor: what the servos hold.
 
         Raises
         ------
@@ -294,8 +325,7 @@ class ServoDriver:
             raise NotResetError("ServoDriver.send() called before open() (or after close())")
 
     def _board_of_unlimited(self, u_rad) -> np.ndarray:
-        board = board_from_rad(u_rad, self.config.offset_deg, self.config.sign)
-        return np.sign(board) * np.floor(np.abs(board) + 0.5)
+        return whole_board_from_rad(u_rad, self.config.offset_deg, self.config.sign)
 
     def _board_of(self, u_rad) -> np.ndarray:
         return np.clip(self._board_of_unlimited(u_rad), self._board_min, self._board_max)

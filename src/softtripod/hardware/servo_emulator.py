@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from .protocols import MEGAPI_ACK, KitProtocol, MegaPiProtocol
+from .protocols import MEGAPI_ACK, REST_BOARD_DEG, KitProtocol, MegaPiProtocol
 
 __all__ = ["ServoBoardEmulator"]
 
@@ -41,8 +41,10 @@ class ServoBoardEmulator:
     on_command : callable
         Called from the emulator's thread with each decoded angle triple, board degrees, (3,).
     initial_deg : array_like, shape (3,)
-        Board angles before the first frame (MegaPi frames set one servo at a time); default 180,
-        the flat pose under the default mapping (:class:`~softtripod.hardware.config.ServoDriverConfig`).
+        Board angles before the first frame (MegaPi frames set one servo at a time); default
+        :data:`~softtripod.hardware.protocols.REST_BOARD_DEG` (93), the kit's rest pose u = 0 under
+        the default mapping (:class:`~softtripod.hardware.config.ServoDriverConfig`,
+        :mod:`softtripod.model.angles`).
 
     Notes
     -----
@@ -52,7 +54,7 @@ class ServoBoardEmulator:
 
     def __init__(self, protocol: KitProtocol | MegaPiProtocol, endpoint: str | int = "pty",
                  on_command: Callable[[np.ndarray], None] | None = None,
-                 initial_deg=(180.0, 180.0, 180.0)):
+                 initial_deg=(REST_BOARD_DEG,) * 3):
         self.protocol = protocol
         self.endpoint_spec = endpoint
         self.on_command = on_command

@@ -1,7 +1,9 @@
 """A virtual robot: board degrees in (from the servo-board emulator), markers out (to the NatNet emulator).
 
-:class:`VirtualRobot` maps each received board-degree triple back to package angles
-(``u = radians((board - offset_deg) / sign)``), moves a servo model towards them and integrates a
+:class:`VirtualRobot` maps each received board-degree triple back to package angles, the angles
+the servos hold there (``u = radians((board - offset_deg) / sign)``, with the default calibration
+:func:`softtripod.model.angles.u_from_servo_deg`: byte 93 is u = radians(93 - 93.257), the kit's
+rest pose), moves a servo model towards them and integrates a
 simulated plant (:class:`softtripod.simulation.plant.Plant`) in wall-clock time, in steps of
 ``dt_s``. After :meth:`VirtualRobot.start` a background thread integrates and :meth:`markers`
 returns the latest snapshot at once, so that a plant slower than real time (the FEM tripod on a
@@ -21,6 +23,7 @@ import numpy as np
 
 from .._validation import as_vector, check_positive
 from ..errors import NotResetError
+from ..model.angles import REST_SERVO_DEG
 from .servo_driver import rad_from_board
 
 __all__ = ["VirtualRobot"]
@@ -34,11 +37,15 @@ class VirtualRobot:
     plant : softtripod.simulation.plant.Plant
         The simulated robot (mm, rad, s).
     servo_model : softtripod.simulation.servo.ServoModel
-        The servos between the board and the plant (rate, lag, whole degrees).
+        The servos between the board and the plant (rate, lag). The board hands over whole board
+        degrees already, mapped here to the angles they hold; give the model
+        ``resolution_rad = 0`` so that it holds exactly those (its default whole-degree grid is
+        the default calibration's, on which those angles already lie).
     offset_deg : array_like, shape (3,)
-        Board degrees of the neutral (flat) pose (the driver's mapping; default 180, the kit's).
+        Unrounded board degrees of the rest pose u = 0 (the driver's mapping; default
+        ``REST_SERVO_DEG``, 93.257, of :mod:`softtripod.model.angles`).
     sign : array_like, shape (3,)
-        +1 or -1 per servo: board degrees per degree of u (the driver's mapping; default -1).
+        +1 or -1 per servo: board degrees per degree of u (the driver's mapping; default +1).
     dt_s : float
         Integration step, s.
     max_catch_up_s : float
@@ -50,7 +57,7 @@ class VirtualRobot:
     thread; ``stop()`` ends the integration thread.
     """
 
-    def __init__(self, plant, servo_model, offset_deg=(180.0, 180.0, 180.0), sign=(-1, -1, -1),
+    def __init__(self, plant, servo_model, offset_deg=(REST_SERVO_DEG,) * 3, sign=(1, 1, 1),
                  dt_s: float = 0.001, max_catch_up_s: float = 0.1):
         self.plant = plant
         self.servo_model = servo_model
@@ -67,7 +74,7 @@ class VirtualRobot:
         self.error = None
 
     def reset(self, u0=None) -> np.ndarray:
-        """Put servos and plant at rest at ``u0`` (rad, (3,), default zeros); returns P (mm, (3,)).
+        """Put servos and plant at rest at ``u0`` (rad, (3,), default zeros: the kit's rest pose); returns P (mm, (3,)).
 
         Parameters
         ----------
