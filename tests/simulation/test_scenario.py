@@ -1,7 +1,6 @@
 """Scenario files: the examples load and run; every kind of mistake names its dotted key."""
 
 import copy
-import math
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +9,7 @@ import pytest
 from softtripod.config import load_toml
 from softtripod.errors import ConfigError
 from softtripod.experiments.scenario import Scenario, load_scenario, run_scenario, scenario_metrics
+from softtripod.model.angles import U_MAX_RAD, U_MIN_RAD
 from softtripod.model.nominal import NominalModel
 from softtripod.simulation.disturbances import AddedMass, Push
 
@@ -86,7 +86,9 @@ def test_model_file_and_parts(tmp_path):
     assert scenario.build_plant().model.name == "synthetic"
     kinds = [type(d) for d in scenario.disturbances()]
     assert kinds == [Push, AddedMass]
-    assert scenario.controller_table()["u_max"] == pytest.approx(math.pi / 3)
+    # the output range defaults to the servo's, model.angles' range (the step file leaves it out)
+    assert scenario.controller_table()["u_max"] == U_MAX_RAD == scenario.servo.u_max
+    assert scenario.controller_table()["u_min"] == U_MIN_RAD
 
 
 def test_run_scenario_short(tmp_path):
@@ -102,7 +104,7 @@ def test_run_scenario_short(tmp_path):
     assert set(metrics) == {"settling_time_s", "overshoot_mm", "iae_mm_s", "rms_error_mm",
                             "max_error_mm", "recovery_time_s", "steady_state_error_mm",
                             "saturated_fraction"}
-    # relative reference: the step is 10 mm below the rest position (positive angles lower P)
+    # relative reference: the step is 10 mm below the rest position (negative angles lower P)
     P0 = scenario.build_plant().reset(scenario.run.u0_rad)
     np.testing.assert_allclose(result.reference[-1, 0], P0 + [0, -10, 0], atol=1e-9)
 
