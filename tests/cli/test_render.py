@@ -50,13 +50,13 @@ def test_log_replay_gif_and_picture(tmp_path):
     assert png.stat().st_size > 10_000
 
 
-def test_default_pose_is_the_working_point(tmp_path):
+def test_default_pose_is_the_rest_pose(tmp_path):
     import argparse
 
     from softtripod.cli.render import add_parser
     sub = argparse.ArgumentParser().add_subparsers()
     args = add_parser(sub).parse_args(["--out", str(tmp_path / "default.png")])
-    assert args.angles_deg == [12.0, 12.0, 12.0]          # working direction, P_y ~ 15.7 mm
+    assert args.angles_deg == [0.0, 0.0, 0.0]             # the kit's rest pose (model.angles)
     assert main(["render", "--out", str(tmp_path / "default.png")]) == 0
     assert (tmp_path / "default.png").stat().st_size > 10_000
 

@@ -2,14 +2,13 @@
 
 Examples::
 
-    softtripod render --out tripod.png                                # working point, 12 deg
+    softtripod render --out tripod.png                                # the kit's rest pose, u = 0
     softtripod render --angles-deg 20 5 5 --out tripod.png            # static pose
     softtripod render --angles-deg 20 5 5 --time 0.1 --out t.png      # 0.1 s after a step
     softtripod render --log run/log.csv --out run.gif                 # replay a run's angles
 
-Angles are from the neutral (flat) pose, positive in the kit's working direction: the arm tip
-swings towards the centre and P comes down (``softtripod.model.frame``; 12 deg on all arms puts
-P about 15.7 mm above the base, 20 deg about 7 mm on the coarse mesh).
+Angles u are in degrees from the kit's rest pose (arm horizontal, pointing outwards), positive when
+the arm tip turns up and P rises (``softtripod.model.angles``; range -30.14 to +84.28 deg).
 
 With ``--log`` the servo angles of the log (columns ``u_applied_*`` or ``u_*``, rad, or ``*_deg``)
 drive the FEM plant open loop; a ``.gif`` (or ``.mp4`` with ffmpeg) gets the whole run, a picture
@@ -25,10 +24,10 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["add_parser", "run", "WORKING_POINT_DEG"]
+__all__ = ["add_parser", "run", "REST_POSE_DEG"]
 
-#: Default servo angles of a picture, deg: the working point (P_y about 15.7 mm, coarse mesh).
-WORKING_POINT_DEG = (12.0, 12.0, 12.0)
+#: Default servo angles of a picture, deg: the kit's rest pose (``softtripod.model.angles``).
+REST_POSE_DEG = (0.0, 0.0, 0.0)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -37,15 +36,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                               description=__doc__.split("\n\n")[0])
     src = p.add_mutually_exclusive_group()
     src.add_argument("--angles-deg", nargs=3, type=float, metavar=("U1", "U2", "U3"),
-                     default=list(WORKING_POINT_DEG),
-                     help="servo angles from the neutral pose, degrees, positive = arm tip "
-                          "towards the centre, P down (default the working point, "
-                          + " ".join(f"{a:g}" for a in WORKING_POINT_DEG) + ")")
+                     default=list(REST_POSE_DEG),
+                     help="servo angles from the kit's rest pose (arm horizontal), degrees, "
+                          "positive = arm tip up, P rises (default the rest pose, "
+                          + " ".join(f"{a:g}" for a in REST_POSE_DEG) + ")")
     src.add_argument("--log", type=Path, help="CSV log of a run whose servo angles are replayed")
     p.add_argument("--out", type=Path, required=True,
                    help="output file: .png/.pdf/.svg/.jpg (picture) or .gif/.mp4 (animation)")
     p.add_argument("--time", type=float, default=None,
-                   help="time of the picture, s: after a step from neutral to --angles-deg, or "
+                   help="time of the picture, s: after a step from rest to --angles-deg, or "
                         "into the --log replay (default: static pose, or end of the log)")
     p.add_argument("--mesh", choices=("coarse", "medium", "fine"), default="coarse",
                    help="FEM mesh level (default coarse)")
@@ -88,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
             render_pose(tripod, plant.snapshot(), plant.angles, args.out,
                         title=f"{args.log.name}, t = {plant.time + t[0]:.2f} s")
     else:
-        angles = np.radians(args.angles_deg if args.angles_deg is not None else WORKING_POINT_DEG)
+        angles = np.radians(args.angles_deg if args.angles_deg is not None else REST_POSE_DEG)
         label = "u = ({:.0f}, {:.0f}, {:.0f}) deg".format(*np.degrees(angles))
         if animate or args.time is not None:
             horizon = args.duration if animate else args.time

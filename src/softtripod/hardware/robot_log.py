@@ -5,9 +5,12 @@ milliseconds per row; a process crash loses nothing that was flushed, a power cu
 kernel's buffer). An abrupt stop therefore loses at most the row being written.
 Columns (units in the names): ``cycle, event, t_s, frame, P_{x,y,z}_mm, ref_{x,y,z}_mm,
 u_cmd_{1,2,3}_rad`` (controller output), ``u_sent_{1,2,3}_rad`` (after the driver's limits and
-rounding), ``u_applied_{1,2,3}_rad`` (replica estimate at the capture time), ``error_mm``,
+floor to whole board degrees: the angle the servos hold), ``u_applied_{1,2,3}_rad`` (replica
+estimate at the capture time), ``error_mm``,
 ``compute_us``, ``period_ms``. ``event`` is "control" for a control cycle, "loss" when motion
 capture is lost and "resume" when it comes back (those rows hold NaN where nothing was computed).
+Servo angles are the package's u (:mod:`softtripod.model.angles`): rad from the kit's rest pose,
+positive with the arm tip up.
 """
 
 from __future__ import annotations

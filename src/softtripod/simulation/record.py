@@ -2,7 +2,10 @@
 
 One row per controller update (and one for the controller's reset on the first frame). Column
 names carry their units; the CSV is written row by row and flushed, so a crash or an interrupted
-run leaves a readable file.
+run leaves a readable file. The servo columns ``u{1,2,3}_{cmd,applied,feedback}_rad`` hold the
+package's servo angle u of :mod:`softtripod.model.angles`: rad from the kit's rest pose (arm
+horizontal, pointing outwards; SOFA's ``angleIn`` = u - 1.4965 rad), positive when the arm tip
+turns up and P rises.
 """
 
 from __future__ import annotations
@@ -63,11 +66,12 @@ class RunResult:
     reference : ndarray, shape (N, 3, 3)
         P_r, P_r', P_r'' at ``t`` (mm, mm/s, mm/s^2).
     u_cmd : ndarray, shape (N, 3)
-        Controller output (unrounded), rad.
+        Controller output (unrounded), rad from the kit's rest pose (:mod:`softtripod.model.angles`).
     u_applied : ndarray, shape (N, 3)
-        Servo angle applied at ``t``, rad.
+        Servo angle applied at ``t``, rad from the rest pose (on the servo's grid).
     u_feedback : ndarray, shape (N, 3)
-        The ``u_applied`` argument the controller received (angle at the capture time), rad.
+        The ``u_applied`` argument the controller received (angle at the capture time), rad from
+        the rest pose.
     diagnostics : dict of str to ndarray (N, k)
         The controller's internal signals (``P_hat``, ``d_hat``, ...); NaN where absent.
     meta : dict

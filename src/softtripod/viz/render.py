@@ -77,7 +77,8 @@ def draw_tripod(ax, tripod, x, u, title: str | None = None, limits_mm=None) -> N
     x : array_like, shape (N, 3)
         Node positions, mm.
     u : array_like, shape (3,)
-        Arm angles, rad (for drawing the servo arms; positive = tip towards the centre).
+        Arm angles, rad from the kit's rest pose (for drawing the servo arms; positive = tip up,
+        :mod:`softtripod.model.angles`).
     title : str, optional
         Axes title.
     limits_mm : tuple of 3 (low, high) pairs, optional
@@ -118,7 +119,7 @@ def draw_tripod(ax, tripod, x, u, title: str | None = None, limits_mm=None) -> N
     ax.scatter(*P[swap], color="black", marker="x", s=40, depthshade=False)
     if limits_mm is None:
         r = g.servo_radius_mm + 20.0
-        # y from below the base: in the working direction the bowl dips under it from ~30 deg on
+        # y from below the base, so that poses with the arms turned down stay in the box
         limits_mm = ((-r, r), (-30.0, 50.0), (-r, r))
     ax.set_xlim(*limits_mm[0])
     # The display's depth axis shows the robot's z reversed, so that the picture is not mirrored

@@ -104,7 +104,7 @@ def plot_inputs(result, path=None, title: str = "Servo commands and applied angl
         for key in ("u_min", "u_max"):
             if key in result.meta:
                 ax.axhline(result.meta[key] * deg, ls=":", color="r", lw=0.8)
-        ax.set_ylabel(f"u{i + 1} (deg)")
+        ax.set_ylabel(f"u{i + 1} (deg from rest)")
     axes[0].legend(loc="best", fontsize="small")
     return _finish(fig, path)
 
