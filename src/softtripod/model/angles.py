@@ -55,12 +55,24 @@ _FLOOR_EPS_DEG = 1e-9
 
 
 def sofa_from_u(u):
-    """SOFA's ``angleIn`` (rad) of package angles ``u`` (rad from the rest pose)."""
+    """SOFA's ``angleIn`` (rad) of package angles ``u`` (rad from the rest pose).
+
+    Parameters
+    ----------
+    u : array_like
+        Package angles, rad from the rest pose.
+    """
     return np.asarray(u, float) + SOFA_REST_RAD
 
 
 def u_from_sofa(angle_in):
-    """Package angles u (rad from the rest pose) of SOFA's ``angleIn`` (rad)."""
+    """Package angles u (rad from the rest pose) of SOFA's ``angleIn`` (rad).
+
+    Parameters
+    ----------
+    angle_in : array_like
+        SOFA's ``angleIn``, rad.
+    """
     return np.asarray(angle_in, float) - SOFA_REST_RAD
 
 
@@ -68,15 +80,32 @@ def servo_deg_from_u(u) -> np.ndarray:
     """Whole servo degrees (both boards, before the board's clamp) of package angles ``u`` (rad).
 
     ``floor(degrees(SOFA angle)) + 179``: 93 at the rest pose, 63 and 177 at the limits.
+
+    Parameters
+    ----------
+    u : array_like
+        Package angles, rad from the rest pose.
     """
     return np.floor(np.degrees(np.asarray(u, float)) + REST_SERVO_DEG + _FLOOR_EPS_DEG)
 
 
 def u_from_servo_deg(servo_deg) -> np.ndarray:
-    """Package angle (rad) a servo holds at whole servo degrees ``servo_deg`` (SOFA's b - 179 deg)."""
+    """Package angle (rad) a servo holds at whole servo degrees ``servo_deg`` (SOFA's b - 179 deg).
+
+    Parameters
+    ----------
+    servo_deg : array_like
+        Whole servo degrees (both boards).
+    """
     return np.radians(np.asarray(servo_deg, float) - REST_SERVO_DEG)
 
 
 def quantize_u(u) -> np.ndarray:
-    """The angle (rad) a servo holds when commanded ``u`` (rad): u on the boards' whole-degree grid."""
+    """The angle (rad) a servo holds when commanded ``u`` (rad): u on the boards' whole-degree grid.
+
+    Parameters
+    ----------
+    u : array_like
+        Commanded package angles, rad from the rest pose.
+    """
     return u_from_servo_deg(servo_deg_from_u(u))
