@@ -27,6 +27,7 @@ import numpy as np
 import control
 from softtripod.control.factory import build_controller
 from softtripod.simulation.fast_loop import run_closed_loop_fast
+from softtripod.model.angles import quantize_u
 from softtripod.simulation.mocap import MotionCapture, MotionCaptureConfig
 from softtripod.simulation.nominal_plant import NominalPlant, synthetic_model
 from softtripod.simulation.references import StepReference
@@ -40,7 +41,7 @@ UNC = UncertaintyConfig(stiffness_scale=1.1, damping_scale=0.7, input_scale=(0.9
                         cubic_stiffness_per_s2_mm2=0.1)
 SERVO = ServoConfig()
 MOCAP = MotionCaptureConfig(rate_hz=1000.0, latency_s=LATENCY_STEPS * DT, noise_mm=0.05, seed=7)
-U0 = np.full(3, np.radians(15.0))
+U0 = np.zeros(3)                                    # the kit's rest pose (model.angles)
 TABLE = {"kind": "proposed", "Kp": 400.0, "Kd": 40.0, "d_filter_s": 0.03,
          "u_min": SERVO.u_min, "u_max": SERVO.u_max,
          "differentiator": {"method": "high-gain", "epsilon": 0.004, "scheme": "euler"}}
@@ -58,9 +59,10 @@ def parts():
 
 # ---- the same loop for python-control: NumPy parts -----------------------------------------
 def servo_np(angle, command):
-    """Whole degrees, clamp, then exact rate-limited first-order lag with dead band (as the model)."""
-    res, rate, tau, band = SERVO.resolution_rad, SERVO.rate_max_rad_s, SERVO.time_constant_s, SERVO.dead_band_rad
-    target = np.clip(np.floor(command / res + 0.5) * res, SERVO.u_min, SERVO.u_max)
+    """Clamp, the boards' whole-degree grid (quantize_u), then exact rate-limited first-order lag
+    with dead band (as the model)."""
+    rate, tau, band = SERVO.rate_max_rad_s, SERVO.time_constant_s, SERVO.dead_band_rad
+    target = quantize_u(np.clip(command, SERVO.u_min, SERVO.u_max))
     out = angle.copy()
     for i in range(3):
         e = target[i] - angle[i]

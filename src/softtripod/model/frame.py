@@ -4,13 +4,11 @@ Origin at the centre of the base, y up, the x-z plane on the base; motor 1 lies 
 motors 2 and 3 follow at +120 and +240 degrees of azimuth, the azimuth phi measured from +x
 towards +z: motor i sits at (R cos phi_i, h, R sin phi_i). Lengths in mm, angles in rad.
 
-Servo angles u_i (rad) are measured from the neutral pose, the pose in which the silicone part is as
-moulded (flat, unstressed but for gravity; servo arm vertical), and are positive in the kit's working
-direction: the arm tip swings towards the centre and down, which compresses the legs so that the top
-point P comes down (y decreases) into the tripod's bowl shape. This is the only direction the kit's
-firmware allows (servo degrees 60..180 = u from 120 deg to 0) and the one SOFA's tripod scene
-limits its arms to (0 to 116 deg). Drivers map u to the board's degrees with a per-servo offset and
-sign.
+Servo angles u_i (rad) follow :mod:`softtripod.model.angles`, which is their only definition:
+measured from the kit's rest pose (arm about horizontal, pointing outwards), positive when arm i's
+tip turns up and P rises (SOFA's sign), within SOFA's real-robot limits -30.14..+84.28 deg; that
+module also maps them to SOFA's ``angleIn`` and to the boards' servo degrees. The motor azimuths
+below index the arms of every layer.
 """
 
 from __future__ import annotations
