@@ -16,7 +16,7 @@ __all__ = ["Controller"]
 class Controller(abc.ABC):
     """Abstract controller: measured P in, servo angle commands out.
 
-    Units: P in mm, t in s, u in rad from the neutral pose (see :mod:`softtripod.model.frame`).
+    Units: P in mm, t in s, u in rad from the kit's rest pose (see :mod:`softtripod.model.angles`).
     """
 
     @abc.abstractmethod

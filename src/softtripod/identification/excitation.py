@@ -6,7 +6,7 @@ The paper applies, for 0 < t <= 10 s,
 
 to the three motors. Its units are not printed; NOTES.md item 6 reads them as servo degrees (0 to
 50 degrees), which is what :class:`ExcitationSignal` does: the signal is defined in degrees (the
-servo interface) and returned in rad from the neutral pose, the package's internal unit.
+servo interface) and returned in rad from the kit's rest pose (:mod:`softtripod.model.angles`), the package's internal unit.
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ class ExcitationSignal:
                                                                 + np.sin(arg).sum(axis=-1))
 
     def evaluate(self, t) -> np.ndarray:
-        """Servo angles in rad from the neutral pose at times ``t`` (s): (3,) or (N, 3)."""
+        """Servo angles in rad from the rest pose at times ``t`` (s): (3,) or (N, 3)."""
         return np.deg2rad(self.degrees(t))
 
     @property
@@ -146,7 +146,7 @@ class ExcitationPlayer(Controller):
     Parameters
     ----------
     signal : ExcitationSignal
-        The input to play; angles in rad from the neutral pose.
+        The input to play; angles in rad from the rest pose.
     """
 
     def __init__(self, signal: ExcitationSignal = EXCITATIONS["paper"]):

@@ -203,7 +203,7 @@ def identify(t, P, u, method: str = "homd", differentiator: dict | None = None, 
     P : array_like, shape (N, 3)
         Measured top-point positions, mm.
     u : array_like, shape (N, 3)
-        Servo angles applied at the capture times, rad from the neutral pose.
+        Servo angles applied at the capture times, rad from the kit's rest pose.
     method : str
         Differentiator for P' and P'' (see :func:`estimate_derivatives`); "homd" as in the paper.
     differentiator : dict, optional

@@ -4,8 +4,8 @@ Convention (NOTES.md erratum 1, fixed once for the whole package)::
 
     P'' = A_v P' + A_p P + B u + d(t)
 
-with P in mm, P' in mm/s, P'' in mm/s^2, u the three servo angles in rad (0 = neutral pose,
-positive in the kit's working direction; see :mod:`softtripod.model.frame`), so A_v is in 1/s, A_p in 1/s^2 and B in mm/(s^2 rad). The paper's
+with P in mm, P' in mm/s, P'' in mm/s^2, u the three servo angles in rad (0 = the kit's rest pose,
+positive with the arm tip up; see :mod:`softtripod.model.angles`), so A_v is in 1/s, A_p in 1/s^2 and B in mm/(s^2 rad). The paper's
 printed matrices are named A_p1 (in front of P' in (2) and in the identification of Section
 VII-B-1) and A_p2 (in front of P): here A_p1 -> ``A_v`` and A_p2 -> ``A_p``. The paper's u is in
 degrees (NOTES.md item 6), so its printed B is multiplied by 180/pi on loading.

@@ -20,7 +20,7 @@ class Plant(abc.ABC):
     """Abstract plant: ``reset()`` then ``step(u, dt)`` repeatedly.
 
     Conventions: P in mm in the robot frame (:mod:`softtripod.model.frame`); u are the three servo
-    arm angles in rad from the neutral pose (sign: :mod:`softtripod.model.frame`); time in s. ``u`` given to
+    arm angles in rad from the kit's rest pose (sign and range: :mod:`softtripod.model.angles`); time in s. ``u`` given to
     ``step`` is the arm angle reached at the end of the step; a plant may interpolate linearly from
     the previous one within the step. Plants hold their own disturbances (pushes, added masses),
     given at construction and switched by the plant's own clock.
