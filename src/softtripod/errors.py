@@ -17,6 +17,7 @@ __all__ = [
     "ServoLimitError",
     "ProtocolError",
     "HardwareTimeout",
+    "PortInUseError",
     "SimulationDiverged",
 ]
 
@@ -63,6 +64,25 @@ class ProtocolError(SofttripodError, ValueError):
 
 class HardwareTimeout(SofttripodError, TimeoutError):
     """A device or stream did not answer within its deadline."""
+
+
+class PortInUseError(SofttripodError, OSError):
+    """A local port an emulator must bind is taken by another program.
+
+    Parameters
+    ----------
+    message : str
+        What is in use, for the user.
+    port : int
+        The port number.
+    role : str
+        Which endpoint: "command" or "data" (NatNet, UDP) or "serial" (the servo board's TCP port).
+    """
+
+    def __init__(self, message: str, port: int, role: str):
+        super().__init__(message)
+        self.port = port
+        self.role = role
 
 
 class SimulationDiverged(SofttripodError, ArithmeticError):

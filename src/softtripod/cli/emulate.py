@@ -7,7 +7,8 @@ The first line printed on stdout is one JSON object saying where to connect::
 (ENDPOINT: a pty path or a ``socket://`` URL). The servo board speaks the kit's or the MegaPi's
 protocol and feeds the commanded angles into the plant; the NatNet server streams the plant's three
 markers as marker set ``tripod`` and rigid body 1 (metres, Motive's y-up frame). It runs until
-SIGINT/SIGTERM (exit 0) or ``--duration``. ``softtripod robot CONFIG.toml`` with the endpoint and
+SIGINT/SIGTERM (exit 0) or ``--duration``; a port in use is one line on stderr naming the port and
+the flag that moves it, exit code 2. ``softtripod robot CONFIG.toml`` with the endpoint and
 ports in its ``[servo]`` and ``[mocap]`` tables then runs end to end on one machine.
 """
 
@@ -76,18 +77,44 @@ def _serial_endpoint(text: str):
     return port
 
 
+#: The command-line flag that moves each endpoint an emulator binds (PortInUseError.role).
+_PORT_FLAGS = {"command": "--command-port", "data": "--data-port", "serial": "--serial"}
+
+
+def _servo_table(path: str, protocol: str):
+    """The ``[servo]`` table of the robot file ``path``; every error names the file."""
+    import dataclasses
+
+    from ..config import from_dict, load_toml
+    from ..errors import ConfigError
+    from ..hardware.config import ServoDriverConfig
+
+    try:
+        table = load_toml(path).get("servo", {})
+        servo = from_dict(ServoDriverConfig, table, "servo")
+    except ConfigError as exc:
+        text = str(exc)
+        raise ConfigError(text if text.startswith(str(path)) else f"{path}: {text}") from exc
+    except OSError as exc:  # a directory, or no permission
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    return dataclasses.replace(servo, protocol=protocol)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Start the virtual robot, print its endpoints as JSON, serve until stopped; returns 0.
+    """Start the virtual robot, print its endpoints as JSON, serve until stopped.
 
     Parameters
     ----------
     args : argparse.Namespace
         Parsed arguments of :func:`add_parser`.
-    """
-    import dataclasses
 
-    from ..config import from_dict, load_toml
-    from ..errors import ConfigError
+    Returns
+    -------
+    int
+        0 after SIGINT/SIGTERM or ``--duration``; 2 when a port is in use (one line on stderr
+        naming the port and the flag that changes it).
+    """
+    from ..errors import ConfigError, PortInUseError
     from ..hardware.config import ServoDriverConfig
     from ..hardware.emulated_robot import EmulatedRobot, build_emulated_plant
 
@@ -98,45 +125,52 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--natnet-version must look like 4.1; got {args.natnet_version!r}") from exc
     servo = ServoDriverConfig(protocol=args.protocol)
     if args.config:
-        table = load_toml(args.config).get("servo", {})
-        servo = dataclasses.replace(from_dict(ServoDriverConfig, table, "servo"),
-                                    protocol=args.protocol)
+        servo = _servo_table(args.config, args.protocol)
     plant, dt = build_emulated_plant(args.plant, mismatch=not args.no_mismatch)
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM)}
     emulated = EmulatedRobot(plant, servo=servo, serial_endpoint=endpoint,
                              natnet_address=args.address, command_port=args.command_port,
                              data_port=args.data_port, rate_hz=args.rate_hz, version=version,
                              latency_s=args.latency_s, dt_s=dt, multicast_group=args.multicast)
     try:
         emulated.start()
+    except PortInUseError as exc:
+        print(f"softtripod emulate: error: {exc}; choose another with {_PORT_FLAGS[exc.role]} "
+              "(0 = any free port)", file=sys.stderr)
+        return 2
     except OSError as exc:
-        emulated.stop()
-        raise ConfigError(f"cannot open the emulator's endpoints ({exc}); choose other ports "
-                          "(0 = any free port)") from exc
+        raise ConfigError(f"cannot open the emulator's endpoints on {args.address} ({exc}); "
+                          "check --address") from exc
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        with emulated:
-            print(json.dumps(emulated.endpoints()), flush=True)
-            start = time.monotonic()
-            next_report = start + 5.0
-            reported = False
-            while not stop.wait(0.1):
-                now = time.monotonic()
-                if args.duration is not None and now - start >= args.duration:
-                    break
-                if now >= next_report:
-                    next_report = now + 5.0
-                    P = emulated.robot.position
-                    print(f"emulate: {now - start:6.1f} s, P = ({P[0]:.2f}, {P[1]:.2f}, {P[2]:.2f}) mm, "
-                          f"{emulated.board.frames_received} servo frames, "
-                          f"{emulated.natnet.frames_sent} capture frames, "
-                          f"lag {emulated.robot.lag_s:.2f} s", file=sys.stderr, flush=True)
-                if emulated.robot.error is not None and not reported:
-                    reported = True
-                    print(f"emulate: the plant stopped: {emulated.robot.error}; its markers are "
-                          "frozen", file=sys.stderr, flush=True)
+        _serve(emulated, stop, args.duration)
     finally:
+        emulated.stop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return 0
+
+
+def _serve(emulated, stop: threading.Event, duration_s: float | None) -> None:
+    """Print the endpoints, then a status line every 5 s until ``stop`` or ``duration_s`` (s)."""
+    print(json.dumps(emulated.endpoints()), flush=True)
+    start = time.monotonic()
+    next_report = start + 5.0
+    reported = False
+    while not stop.wait(0.1):
+        now = time.monotonic()
+        if duration_s is not None and now - start >= duration_s:
+            break
+        if now >= next_report:
+            next_report = now + 5.0
+            P = emulated.robot.position
+            print(f"emulate: {now - start:6.1f} s, P = ({P[0]:.2f}, {P[1]:.2f}, {P[2]:.2f}) mm, "
+                  f"{emulated.board.frames_received} servo frames, "
+                  f"{emulated.natnet.frames_sent} capture frames, "
+                  f"{len(emulated.natnet.clients)} capture clients, "
+                  f"lag {emulated.robot.lag_s:.2f} s", file=sys.stderr, flush=True)
+        if emulated.robot.error is not None and not reported:
+            reported = True
+            print(f"emulate: the plant stopped: {emulated.robot.error}; its markers are "
+                  "frozen", file=sys.stderr, flush=True)

@@ -112,11 +112,27 @@ class EmulatedRobot:
         self.multicast_group = multicast_group
         self.robot = self.board = self.natnet = None
 
+    @property
+    def running(self) -> bool:
+        """True between :meth:`start` and :meth:`stop`."""
+        return self.natnet is not None and self.natnet.running
+
     def start(self) -> "EmulatedRobot":
-        """Reset the plant at the neutral pose and start both emulators; returns self."""
+        """Reset the plant at the neutral pose and start both emulators; returns self.
+
+        Idempotent: while running, a second call (``start()`` then ``with robot:``) does nothing,
+        so that one robot never binds its ports twice.
+
+        Raises
+        ------
+        PortInUseError
+            A NatNet port or the servo TCP port is taken (nothing is left running).
+        """
         from ..simulation.servo import ServoModel
         from .natnet import NatNetServerEmulator
 
+        if self.running:
+            return self
         servo = self.servo or ServoDriverConfig()
         if not isinstance(servo, ServoDriverConfig):
             raise TypeError("The 'servo' parameter of EmulatedRobot must be a ServoDriverConfig; "
@@ -134,12 +150,12 @@ class EmulatedRobot:
                                            latency_s=self.latency_s, transform=self.transform,
                                            multicast_group=self.multicast_group)
         self.robot.start()
-        self.board.start()
         try:
+            self.board.start()
             self.natnet.start()
         except BaseException:
-            self.board.stop()
-            self.robot.stop()
+            self.stop()
+            self.robot = self.board = self.natnet = None
             raise
         return self
 

@@ -12,6 +12,7 @@ the endpoint is the pyserial URL ``socket://127.0.0.1:PORT``.
 
 from __future__ import annotations
 
+import errno
 import os
 import select
 import socket
@@ -21,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..errors import PortInUseError
 from .protocols import MEGAPI_ACK, KitProtocol, MegaPiProtocol
 
 __all__ = ["ServoBoardEmulator"]
@@ -78,7 +80,13 @@ class ServoBoardEmulator:
         return self._thread is not None and self._thread.is_alive()
 
     def start(self) -> "ServoBoardEmulator":
-        """Open the endpoint and start serving; returns self."""
+        """Open the endpoint and start serving; returns self (a second call does nothing).
+
+        Raises
+        ------
+        PortInUseError
+            The TCP port is taken.
+        """
         if self._thread is not None:
             return self
         spec = self.endpoint_spec
@@ -97,8 +105,15 @@ class ServoBoardEmulator:
         elif isinstance(spec, int) and not isinstance(spec, bool) and 0 <= spec <= 65535:
             server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
             server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            server.bind(("127.0.0.1", spec))
-            server.listen(1)
+            try:
+                server.bind(("127.0.0.1", spec))
+                server.listen(1)
+            except OSError as exc:
+                server.close()
+                if exc.errno == errno.EADDRINUSE:
+                    raise PortInUseError(f"servo TCP port 127.0.0.1:{spec} is already in use",
+                                         port=spec, role="serial") from exc
+                raise
             server.settimeout(_POLL_S)
             self._server = server
             self._endpoint = f"socket://127.0.0.1:{server.getsockname()[1]}"

@@ -18,6 +18,7 @@ configured :class:`CaptureTransform`.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import math
 import select
 import socket
@@ -28,7 +29,7 @@ from typing import Callable
 import numpy as np
 
 from ..._validation import check_in_range, check_nonnegative, check_positive
-from ...errors import ConfigError, ProtocolError, ShapeError
+from ...errors import ConfigError, PortInUseError, ProtocolError, ShapeError
 from .modeldef import MarkerSetDescription, RigidBodyDescription, encode_model_definitions
 from .protocol import (DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, NAT_CONNECT, NAT_DISCONNECT,
                        NAT_FRAMEOFDATA, NAT_KEEPALIVE, NAT_MODELDEF, NAT_REQUEST,
@@ -49,6 +50,19 @@ _MARKER_DIAMETER_M = 0.0095
 #: Labeled-marker flags of a marker seen by the cameras and assigned to its asset.
 _LABELED_PARAMS = 0x02 | 0x08
 _DEFAULT_TRANSFORM = CaptureTransform()
+#: Default cap on unicast subscribers (see ``max_clients``).
+MAX_CLIENTS = 16
+
+
+def _bind(sock: socket.socket, address: str, port: int, role: str) -> None:
+    """Bind ``sock``; a taken port becomes a :class:`PortInUseError` naming it."""
+    try:
+        sock.bind((address, port))
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise PortInUseError(f"NatNet {role} port {address}:{port} is already in use",
+                                 port=port, role=role) from exc
+        raise
 
 
 def quaternion_from_matrix(rotation) -> np.ndarray:
@@ -124,6 +138,11 @@ class NatNetServerEmulator:
         dropped-frame detection).
     seed : int
         Seed of the drop draws.
+    max_clients : int
+        Most unicast subscribers served at once. When a new address subscribes to a full table,
+        the newest subscriber is evicted, so that established clients keep their frames under a
+        flood of NAT_CONNECTs from throw-away ports (Motive has no such cap; the emulator needs
+        one because it sends each frame to every subscriber from one thread).
 
     Attributes
     ----------
@@ -131,6 +150,8 @@ class NatNetServerEmulator:
         Frame counters since :meth:`start` (``frames_withheld``: dropped on purpose).
     requests_received, requests_rejected : int
         Command-channel counters since :meth:`start`.
+    clients_evicted : int
+        Unicast subscribers dropped to admit a newer one (``max_clients``).
     """
 
     def __init__(self, marker_source: Callable[[float], np.ndarray], rate_hz: float = 120.0,
@@ -138,7 +159,8 @@ class NatNetServerEmulator:
                  data_port: int = DEFAULT_DATA_PORT, version=(4, 1),
                  multicast_group: str | None = None, transform: CaptureTransform | None = None,
                  marker_set: str = "tripod", rigid_body_id: int = 1, latency_s: float = 0.0,
-                 client_timeout_s: float = 10.0, drop_probability: float = 0.0, seed: int = 0):
+                 client_timeout_s: float = 10.0, drop_probability: float = 0.0, seed: int = 0,
+                 max_clients: int = MAX_CLIENTS):
         self.marker_source = marker_source
         self.rate_hz = rate_hz
         self.address = address
@@ -153,6 +175,7 @@ class NatNetServerEmulator:
         self.client_timeout_s = client_timeout_s
         self.drop_probability = drop_probability
         self.seed = seed
+        self.max_clients = max_clients
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
         self._paused = threading.Event()
@@ -168,6 +191,7 @@ class NatNetServerEmulator:
         self.source_errors = 0
         self.send_errors = 0
         self.frames_withheld = 0
+        self.clients_evicted = 0
         self.last_source_error: BaseException | None = None
         self.last_request_error: BaseException | None = None
         self.frame_number = 0
@@ -191,6 +215,10 @@ class NatNetServerEmulator:
         if not self.drop_probability < 1.0:
             raise ConfigError(f"The 'drop_probability' parameter of {owner} must be in [0, 1); "
                               f"got {self.drop_probability!r}")
+        if isinstance(self.max_clients, bool) or not isinstance(self.max_clients, int) \
+                or self.max_clients < 1:
+            raise ConfigError(f"The 'max_clients' parameter of {owner} must be an integer >= 1; "
+                              f"got {self.max_clients!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ConfigError(f"The 'seed' parameter of {owner} must be an integer; "
                               f"got {self.seed!r}")
@@ -234,8 +262,10 @@ class NatNetServerEmulator:
         ------
         ConfigError
             Invalid parameters.
+        PortInUseError
+            The command or data port is taken (its ``role`` says which).
         OSError
-            A port is in use or the address is not local.
+            The address is not local.
         """
         if self._threads:
             raise ConfigError("NatNetServerEmulator.start() called twice; stop() it first")
@@ -249,9 +279,12 @@ class NatNetServerEmulator:
         cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
         data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
         try:
-            cmd.bind((self.address, self.command_port))
-            data.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            data.bind((self.address, self.data_port))
+            _bind(cmd, self.address, self.command_port, "command")
+            if self.multicast_group is not None:
+                # Multicast receivers on this host bind the data port too; unicast needs no
+                # sharing, and sharing would let a second server start on a port that is taken.
+                data.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            _bind(data, self.address, self.data_port, "data")
             if self.multicast_group is not None:
                 data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF,
                                 socket.inet_aton(self.address))
@@ -474,6 +507,11 @@ class NatNetServerEmulator:
     def _register(self, addr) -> None:
         if self.multicast_group is None:
             with self._lock:
+                if addr not in self._clients and len(self._clients) >= self.max_clients:
+                    # Evict the newest subscriber (dicts keep insertion order; a keep-alive only
+                    # refreshes its entry's time): established clients are never displaced.
+                    del self._clients[next(reversed(self._clients))]
+                    self.clients_evicted += 1
                 self._clients[addr] = time.monotonic()
 
     def _answer(self, data, addr) -> bytes | None:
