@@ -9,7 +9,8 @@ import pytest
 
 from softtripod.config import from_dict
 from softtripod.errors import ConfigError, HardwareTimeout, NotResetError
-from softtripod.hardware.natnet.client import (ConnectionState, NatNetClient, NatNetClientConfig)
+from softtripod.hardware.natnet.client import (RESYNC_FRAMES, ConnectionState, NatNetClient,
+                                               NatNetClientConfig)
 from softtripod.hardware.natnet.emulator import NatNetServerEmulator
 from softtripod.hardware.natnet.protocol import (NAT_FRAMEOFDATA, SUPPORTED_VERSIONS,
                                                  DEFAULT_MULTICAST_GROUP, FrameOfData,
@@ -109,7 +110,8 @@ def test_transform_brings_frames_back_to_robot_frame():
     tf = CaptureTransform(rotation=((0, 0, 1), (0, 1, 0), (-1, 0, 0)),
                           translation=(250.0, -30.0, 12.0))
     with NatNetServerEmulator(_markers, command_port=0, data_port=0, transform=tf) as emu:
-        with NatNetClient(_config(emu)) as naive:
+        # without the transform P is 250 mm off: outside the workspace box, which is switched off
+        with NatNetClient(_config(emu, workspace_min_mm=None, workspace_max_mm=None)) as naive:
             raw = _read(naive, 1)[0]
         with NatNetClient(_config(emu, transform=tf)) as client:
             frame = _read(client, 1)[0]
@@ -170,16 +172,21 @@ def _frame_packet(number, version=(4, 1), markers=None, name="tripod"):
 
 
 @pytest.fixture
-def connected():
+def paused_server():
     with NatNetServerEmulator(_markers, command_port=0, data_port=0) as emu:
         emu.pause()
         with NatNetClient(_config(emu)) as client:
-            yield client
+            yield emu, client
+
+
+@pytest.fixture
+def connected(paused_server):
+    return paused_server[1]
 
 
 def test_dropped_stale_and_resync_counting(connected):
     c = connected
-    server = ("127.0.0.1", 5)
+    server = ("127.0.0.1", c.data_source_port)
     assert c.process_datagram(_frame_packet(100), server).dropped_before == 0
     assert c.process_datagram(_frame_packet(101), server) is not None
     gap = c.process_datagram(_frame_packet(105), server)
@@ -187,15 +194,83 @@ def test_dropped_stale_and_resync_counting(connected):
     assert c.process_datagram(_frame_packet(104), server) is None  # late
     assert c.process_datagram(_frame_packet(105), server) is None  # duplicate
     assert c.frames_stale == 2
-    assert c.process_datagram(_frame_packet(3), server) is not None  # server restarted
+    assert c.process_datagram(_frame_packet(3), server) is None  # backwards: refused
+    assert c.rejections == {"frame_jump": 1} and c.resyncs == 0
+    # a restarted server: RESYNC_FRAMES consecutive frames off the old sequence are followed
+    got = [c.process_datagram(_frame_packet(n), server) for n in range(4, 3 + RESYNC_FRAMES)]
+    assert all(f is None for f in got[:-1]) and got[-1].frame_number == 2 + RESYNC_FRAMES
     assert c.resyncs == 1 and c.frames_dropped == 3
     assert c.frames_received == 4
     np.testing.assert_allclose(gap.P_mm, [0, 80, 0], atol=1e-3)
 
 
+def test_frame_numbers_far_ahead_or_backwards_are_refused(connected):
+    c = connected
+    server = ("127.0.0.1", c.data_source_port)
+    assert c.process_datagram(_frame_packet(100), server) is not None
+    # ahead by more than 32 + 1000 frames per second elapsed (here a few ms): refused
+    assert c.process_datagram(_frame_packet(2**31 - 1), server) is None
+    assert c.process_datagram(_frame_packet(100 + 33 + 100), server) is None
+    assert c.process_datagram(_frame_packet(100 - 33), server) is None     # backwards
+    assert c.rejections == {"frame_jump": 3} and c.frames_rejected == 3
+    assert "jumps" in c.last_error
+    frame = c.process_datagram(_frame_packet(101), server)                # the real stream goes on
+    assert frame is not None and frame.dropped_before == 0 and c.frames_dropped == 0
+
+
+def _moved_packet(number, P_mm):
+    return _frame_packet(number, markers=(TRIANGLE_MM + P_mm) / 1000.0)
+
+
+def test_p_outside_the_workspace_or_too_fast_is_refused(connected):
+    c = connected
+    server = ("127.0.0.1", c.data_source_port)
+    assert c.process_datagram(_moved_packet(10, [0.0, 30.0, 0.0]), server) is not None
+    # 20 mm in one 120 Hz frame (8.3 ms) is 2400 mm/s, above the 2000 mm/s bound
+    assert c.process_datagram(_moved_packet(11, [0.0, 50.0, 0.0]), server) is None
+    assert c.process_datagram(_moved_packet(12, [0.0, 5030.0, 0.0]), server) is None
+    assert c.process_datagram(_moved_packet(13, [101.0, 30.0, 0.0]), server) is None
+    assert c.process_datagram(_moved_packet(14, [0.0, -21.0, 0.0]), server) is None
+    assert c.rejections == {"outside_workspace": 3, "too_fast": 1}
+    assert c.frames_rejected == 4 and c.frames_received == 1
+    # 15 mm in the 42 ms since frame 10 is 360 mm/s: accepted
+    frame = c.process_datagram(_moved_packet(15, [0.0, 45.0, 0.0]), server)
+    assert frame is not None and frame.dropped_before == 4
+    np.testing.assert_allclose(frame.P_mm, [0.0, 45.0, 0.0], atol=1e-3)
+
+
+def test_workspace_and_speed_bounds_come_from_the_mocap_table():
+    cfg = from_dict(NatNetClientConfig, {"workspace_min_mm": [-50, 0, -50],
+                                         "workspace_max_mm": [50, 60, 50],
+                                         "max_speed_mm_s": 500.0}, "mocap")
+    assert cfg.workspace_max_mm == (50, 60, 50) and cfg.max_speed_mm_s == 500.0
+    with pytest.raises(ConfigError, match="mocap.*workspace"):
+        from_dict(NatNetClientConfig, {"workspace_min_mm": [0, 0, 0],
+                                       "workspace_max_mm": [0, 60, 50]}, "mocap")
+    with pytest.raises(ConfigError, match="max_speed_mm_s"):
+        from_dict(NatNetClientConfig, {"max_speed_mm_s": -1.0}, "mocap")
+
+
+def test_a_forged_frame_from_another_port_of_the_server_host_is_refused():
+    # One well-formed frame, numbered 2^31 - 1 with P = (0, 5030, 0) mm, sent to the client from
+    # a port of the server's address that is not the server's data port.
+    with NatNetServerEmulator(_markers, command_port=0, data_port=0) as emu:
+        with NatNetClient(_config(emu)) as client:
+            _read(client, 3)
+            forged = _frame_packet(2**31 - 1, markers=(TRIANGLE_MM + [0, 5030, 0]) / 1000.0)
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as attacker:
+                attacker.bind(("127.0.0.1", 0))
+                attacker.sendto(forged, client._command_sock.getsockname())
+            frames = _read(client, 30)
+    assert client.rejections.get("foreign_port") == 1, client.counters()
+    assert "not the server's data port" in client.last_error
+    assert all(f.frame_number < 2**31 - 1 and f.P_mm[1] < 100.0 for f in frames)
+    assert np.all(np.diff([f.frame_number for f in frames]) >= 1)
+
+
 def test_rejects_foreign_malformed_and_untracked(connected):
     c = connected
-    server = ("127.0.0.1", 5)
+    server = ("127.0.0.1", c.data_source_port)
     assert c.process_datagram(_frame_packet(1), ("127.0.0.2", 5)) is None
     assert "not the server" in c.last_error
     assert c.process_datagram(b"\x07\x00\xff\xff", server) is None
@@ -217,20 +292,19 @@ def test_rejects_foreign_malformed_and_untracked(connected):
 
 @pytest.mark.skipif(not __import__("sys").platform.startswith("linux"),
                     reason="kernel receive stamps are read on Linux only")
-def test_receive_time_is_arrival_not_read_time(connected):
-    client = connected
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
-        sender.bind(("127.0.0.1", 0))
-        # Linux turns receive stamping on lazily (a deferred static key) when the first stamped
-        # socket opens; datagrams before that are stamped when read. Warm up first.
-        sender.sendto(_frame_packet(1), client._command_sock.getsockname())
-        time.sleep(0.2)
-        assert client.read_frame(0.5) is not None
-        before = time.monotonic()
-        sender.sendto(_frame_packet(2), client._command_sock.getsockname())
-        after = time.monotonic()  # loopback delivers within sendto()
-        time.sleep(0.2)  # the loop is late
-        frame = client.read_frame(0.5)
+def test_receive_time_is_arrival_not_read_time(paused_server):
+    emu, client = paused_server
+    sender = emu._data_sock  # frames are accepted only from the server's data port
+    # Linux turns receive stamping on lazily (a deferred static key) when the first stamped
+    # socket opens; datagrams before that are stamped when read. Warm up first.
+    sender.sendto(_frame_packet(1), client._command_sock.getsockname())
+    time.sleep(0.2)
+    assert client.read_frame(0.5) is not None
+    before = time.monotonic()
+    sender.sendto(_frame_packet(2), client._command_sock.getsockname())
+    after = time.monotonic()  # loopback delivers within sendto()
+    time.sleep(0.2)  # the loop is late
+    frame = client.read_frame(0.5)
     assert frame is not None, client.counters()
     assert before - 0.02 <= frame.receive_time_s <= after + 0.02, (before, after, frame)
     assert time.monotonic() - frame.receive_time_s > 0.15
@@ -244,7 +318,7 @@ def test_untracked_rigid_body_gives_no_frame():
             lost = FrameOfData(frame_number=1, rigid_bodies=(
                 RigidBody(1, np.zeros(3), np.array([0, 0, 0, 1.0]), 0.0, 0),))
             packet = encode_packet(NAT_FRAMEOFDATA, encode_frame(lost, (4, 1)))
-            assert client.process_datagram(packet, ("127.0.0.1", 1)) is None
+            assert client.process_datagram(packet, ("127.0.0.1", emu.data_port)) is None
             assert client.frames_untracked == 1
 
 

@@ -194,3 +194,35 @@ def test_quaternion_from_matrix_matches_axis_angle(rng):
         expected = np.r_[axis * np.sin(angle / 2), np.cos(angle / 2)]
         expected = -expected if expected[3] < 0 else expected
         np.testing.assert_allclose(quaternion_from_matrix(rot), expected, atol=1e-9)
+
+
+@pytest.mark.timeout(60)
+def test_a_connect_flood_does_not_starve_an_established_client():
+    from softtripod.hardware.natnet.client import NatNetClient, NatNetClientConfig
+    from softtripod.hardware.natnet.emulator import MAX_CLIENTS
+
+    with NatNetServerEmulator(_markers, command_port=0, data_port=0) as emu:
+        cfg = NatNetClientConfig(command_port=emu.command_port, timeout_s=1.0)
+        with NatNetClient(cfg) as client:
+            assert client.read_frame(1.0) is not None
+            # 1000 NAT_CONNECTs, each from a throw-away port (closed at once: its frames bounce)
+            connect = encode_packet(NAT_CONNECT, encode_connect())
+            for i in range(1000):
+                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                    s.bind(("127.0.0.1", 0))
+                    s.sendto(connect, ("127.0.0.1", emu.command_port))
+                if i % 25 == 24:
+                    time.sleep(0.01)  # let the server read them: the kernel drops a burst
+            deadline, seen = time.monotonic() + 5.0, -1
+            while emu.requests_received != seen and time.monotonic() < deadline:
+                seen = emu.requests_received  # until the server has read what arrived
+                time.sleep(0.1)
+            t0, first = time.monotonic(), client.frames_received
+            while time.monotonic() - t0 < 2.0:
+                client.read_frame(0.1)
+            rate = (client.frames_received - first) / (time.monotonic() - t0)
+            subscribers = emu.clients
+    assert rate > 100.0, rate  # 120 Hz stream; without the cap 12-22 frames/s reached it
+    assert len(subscribers) == MAX_CLIENTS == 16
+    # the established client kept its slot; each connect past the cap took the newest one
+    assert emu.clients_evicted >= 900

@@ -184,18 +184,16 @@ def test_client_survives_fuzz_through_loopback_socket(rng):
         with NatNetClient(config) as client:
             _assert_serving(client, 3)
             target = client._command_sock.getsockname()
-            attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            attacker.bind(("127.0.0.1", 0))  # same host as the server: passes the sender check
+            # Sent from the server's own data socket: the one source the client listens to
+            # (a forger on another port is rejected before decoding, see test_natnet_client).
+            attacker = emu._data_sock
             sent = 0
             packets = [p for p in _corpus(rng, version, N_THROUGH_SOCKET * 2) if len(p) <= 65507]
-            try:
-                for i, packet in enumerate(packets[:N_THROUGH_SOCKET]):
-                    attacker.sendto(packet, target)
-                    sent += 1
-                    if i % 100 == 99:  # the loop keeps running while under fire
-                        client.read_frame(0.0)
-            finally:
-                attacker.close()
+            for i, packet in enumerate(packets[:N_THROUGH_SOCKET]):
+                attacker.sendto(packet, target)
+                sent += 1
+                if i % 100 == 99:  # the loop keeps running while under fire
+                    client.read_frame(0.0)
             assert sent == N_THROUGH_SOCKET
             deadline = time.monotonic() + 2.0
             while time.monotonic() < deadline and client.read_frame(0.0) is not None:

@@ -7,11 +7,14 @@ itself registered with NAT_KEEPALIVE) and multicast (frames on the data port, gr
 local interface) are both supported, for NatNet 3.x and 4.x servers.
 
 Every datagram goes through :meth:`NatNetClient.process_datagram`, which never raises on bad
-input: packets from another host, malformed, truncated, oversized or of unknown type are counted
-in ``packets_rejected``; frames older than the newest one are counted in ``frames_stale`` and
-discarded; gaps in the frame numbers are counted in ``frames_dropped``; frames in which the
-configured source is missing, untracked, non-finite or implausible are counted in
-``frames_untracked``.
+input: packets from another host, frames from another port than the server's data port (unicast),
+malformed, truncated, oversized or of unknown type are counted in ``packets_rejected``; frames
+whose number jumps backwards or too far ahead, or whose P lies outside the workspace box or moved
+faster than ``max_speed_mm_s``, are counted in ``frames_rejected``; every rejection is also
+counted by reason in ``rejections``. Frames a little older than the newest one are counted in
+``frames_stale`` and discarded; gaps in the frame numbers are counted in ``frames_dropped``;
+frames in which the configured source is missing, untracked, non-finite or implausible are
+counted in ``frames_untracked``.
 """
 
 from __future__ import annotations
@@ -40,13 +43,21 @@ from .protocol import (DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, MAX_PAYLOAD_BYTE
                        encode_packet)
 from .transform import CaptureTransform
 
-__all__ = ["NatNetClientConfig", "MocapFrame", "NatNetClient", "ConnectionState"]
+__all__ = ["NatNetClientConfig", "MocapFrame", "NatNetClient", "ConnectionState",
+           "MAX_FRAME_RATE_HZ", "RESYNC_FRAMES"]
 
-#: A frame this many frames behind the newest is late (reordered or replayed): discarded. Further
-#: behind, or more than _MAX_GAP ahead, the stream restarted (Motive restarted, or a hostile
-#: packet claimed a far frame number): the client resynchronises instead of waiting for it.
+#: A frame up to this many frames behind the newest is late (reordered or duplicated): discarded
+#: as stale. Further behind it is rejected ("frame_jump").
 _REORDER_WINDOW = 32
-_MAX_GAP = 10_000
+#: A frame may be ahead of the last accepted one by at most _REORDER_WINDOW frames plus this many
+#: per second elapsed since it (the fastest OptiTrack cameras run at 1000 Hz); further ahead it is
+#: rejected ("frame_jump"): one forged frame numbered 2^31 - 1 must not take the stream over.
+MAX_FRAME_RATE_HZ = 1000.0
+#: This many consecutive frames that follow each other but not the last accepted one are taken as
+#: a restarted stream (Motive restarted): the client resynchronises on them (``resyncs``).
+RESYNC_FRAMES = 10
+#: Position noise allowed on top of the speed bound, mm (marker noise, rounding).
+_SPEED_SLACK_MM = 1.0
 #: Datagrams drained per wait, so that a flood cannot keep read_frame() from returning.
 _MAX_DRAIN = 512
 _RECEIVE_BUFFER_BYTES = 1 << 20
@@ -125,7 +136,17 @@ class NatNetClientConfig:
     keepalive_interval_s : float
         Unicast keep-alive period, s.
     max_abs_position_mm : float
-        A P farther than this from the robot origin, mm, is treated as a corrupt frame.
+        A P farther than this from the robot origin, mm, is treated as a corrupt frame
+        (``frames_untracked``).
+    workspace_min_mm, workspace_max_mm : three floats or None
+        The box P must lie in, robot frame, mm (default x, z in [-100, 100], y in [-20, 120]: the
+        kit's reach around its base, generously); a P outside is rejected ("outside_workspace").
+        None (both) disables the check (calibration does: the transform is not known yet).
+    max_speed_mm_s : float
+        Fastest the robot's P can move, mm/s (the kit's: well under 1000); a frame whose P is
+        farther than ``max_speed_mm_s * dt + 1 mm`` from the last accepted P is rejected
+        ("too_fast"), dt being the larger of the receive-time and server-timestamp differences,
+        s. 0 disables the check.
     """
 
     server_address: str = "127.0.0.1"
@@ -141,6 +162,9 @@ class NatNetClientConfig:
     timeout_s: float = 1.0
     keepalive_interval_s: float = 1.0
     max_abs_position_mm: float = 10_000.0
+    workspace_min_mm: tuple[float, float, float] | None = (-100.0, -20.0, -100.0)
+    workspace_max_mm: tuple[float, float, float] | None = (100.0, 120.0, 100.0)
+    max_speed_mm_s: float = 2000.0
 
     def __post_init__(self):
         owner = "NatNetClientConfig"
@@ -172,6 +196,17 @@ class NatNetClientConfig:
                                                    "keepalive_interval_s", owner)
         self.max_abs_position_mm = check_positive(self.max_abs_position_mm,
                                                   "max_abs_position_mm", owner)
+        self.max_speed_mm_s = check_nonnegative(self.max_speed_mm_s, "max_speed_mm_s", owner)
+        box = (self.workspace_min_mm, self.workspace_max_mm)
+        if (box[0] is None) != (box[1] is None):
+            raise ValueError(f"The 'workspace_min_mm' and 'workspace_max_mm' parameters of {owner} "
+                             f"must both be set or both be None; got {box!r}")
+        if box[0] is not None:
+            low, high = (np.asarray(b, dtype=float) for b in box)
+            if low.shape != (3,) or high.shape != (3,) or not np.all(np.isfinite([low, high])) \
+                    or not np.all(low < high):
+                raise ValueError(f"The 'workspace_min_mm' and 'workspace_max_mm' parameters of "
+                                 f"{owner} must be three finite mm each, min < max; got {box!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -239,9 +274,16 @@ class NatNetClient:
         Valid frames accepted; frames missing by frame number; valid frames superseded by a newer
         one within one :meth:`read_frame`; late frames discarded; frames without a usable P.
     packets_rejected : int
-        Datagrams discarded as foreign, malformed, oversized or of an unexpected type.
+        Datagrams discarded as foreign (another host, or for frames in unicast another port than
+        the server's data port), malformed, oversized or of an unexpected type.
+    frames_rejected : int
+        Well-formed frames refused: frame number backwards or too far ahead, P outside the
+        workspace or faster than ``max_speed_mm_s``.
+    rejections : dict of str to int
+        Every rejection by reason: "foreign_host", "foreign_port", "oversized", "malformed",
+        "unexpected_id", "frame_jump", "outside_workspace", "too_fast".
     resyncs : int
-        Jumps in the frame numbers taken as a restarted stream.
+        Restarts of the stream followed (:data:`RESYNC_FRAMES` consecutive frames).
     last_error : str or None
         Why the last datagram was rejected.
 
@@ -269,9 +311,16 @@ class NatNetClient:
         self.frames_stale = 0
         self.frames_untracked = 0
         self.packets_rejected = 0
+        self.frames_rejected = 0
+        self.rejections: dict[str, int] = {}
         self.resyncs = 0
         self.last_error: str | None = None
         self._last_frame_number: int | None = None
+        self._last_accept_s = 0.0        # receive time of the last accepted frame, s
+        self._last_timestamp_s = 0.0     # its server timestamp, s
+        self._last_P_mm: np.ndarray | None = None
+        self._run_number: int | None = None  # consecutive frames off the accepted sequence
+        self._run_length = 0
         self._next_keepalive = 0.0
 
     # ------------------------------------------------------------------------- lifecycle
@@ -438,54 +487,126 @@ class NatNetClient:
         if self.version is None:
             raise NotResetError("NatNetClient.process_datagram() called before connect()")
         if address is not None and address[0] != self.config.server_address:
-            return self._reject(f"datagram from {address[0]}, not the server")
+            return self._reject("foreign_host", f"datagram from {address[0]}, not the server")
         if len(data) > MAX_PAYLOAD_BYTES + 4:
-            return self._reject(f"oversized datagram ({len(data)} bytes)")
+            return self._reject("oversized", f"oversized datagram ({len(data)} bytes)")
         try:
             message_id, payload = decode_packet(data)
-            if message_id != NAT_FRAMEOFDATA:
-                if message_id in (NAT_MESSAGESTRING, NAT_RESPONSE, NAT_UNRECOGNIZED_REQUEST,
-                                  NAT_MODELDEF, NAT_SERVERINFO):
-                    return None  # server chatter, or late answers to connect()'s queries
-                return self._reject(f"unexpected message id {message_id}")
+        except ProtocolError as exc:
+            return self._reject("malformed", str(exc))
+        if message_id != NAT_FRAMEOFDATA:
+            if message_id in (NAT_MESSAGESTRING, NAT_RESPONSE, NAT_UNRECOGNIZED_REQUEST,
+                              NAT_MODELDEF, NAT_SERVERINFO):
+                return None  # server chatter, or late answers to connect()'s queries
+            return self._reject("unexpected_id", f"unexpected message id {message_id}")
+        source_port = self.data_source_port
+        if address is not None and source_port is not None and address[1] != source_port:
+            # The server sends frames from its data port: a frame from any other port of its
+            # host is another program's.
+            return self._reject("foreign_port", f"frame from {address[0]}:{address[1]}, not the "
+                                f"server's data port {source_port}")
+        try:
             frame = decode_frame(payload, self.version)
         except ProtocolError as exc:
-            return self._reject(str(exc))
+            return self._reject("malformed", str(exc))
         received = time.monotonic() if receive_time_s is None else float(receive_time_s)
-        dropped = self._sequence(frame.frame_number)
+        dropped = self._sequence(frame.frame_number, received)
         if dropped is None:
             return None
-        return self._extract(frame, received, dropped)
+        mocap = self._extract(frame, received, dropped)
+        if mocap is None or not self._plausible(mocap):
+            return None
+        self._accept(mocap)
+        return mocap
+
+    @property
+    def data_source_port(self) -> int | None:
+        """The port frames must come from: unicast, the server's data port (as announced in its
+        server info, else ``config.data_port``); None for multicast (any port of the server's
+        host: Motive's multicast source port is not announced)."""
+        if self.config.multicast_group is not None:
+            return None
+        info = self.server_info
+        if info is not None and info.has_connection_info and info.data_port:
+            return info.data_port
+        return self.config.data_port or None
 
     def counters(self) -> dict:
-        """The counters as a dict (for status lines and logs)."""
-        return {k: getattr(self, k) for k in (
+        """The counters as a dict (for status lines and logs), with ``rejections`` by reason."""
+        out = {k: getattr(self, k) for k in (
             "frames_received", "frames_dropped", "frames_skipped", "frames_stale",
-            "frames_untracked", "packets_rejected", "resyncs")}
+            "frames_untracked", "packets_rejected", "frames_rejected", "resyncs")}
+        out["rejections"] = dict(self.rejections)
+        return out
 
     # --------------------------------------------------------------------------- internals
-    def _reject(self, why: str) -> None:
-        self.packets_rejected += 1
+    def _reject(self, reason: str, why: str, frame: bool = False) -> None:
+        if frame:
+            self.frames_rejected += 1
+        else:
+            self.packets_rejected += 1
+        self.rejections[reason] = self.rejections.get(reason, 0) + 1
         self.last_error = why
         return None
 
-    def _sequence(self, number: int) -> int | None:
-        """Frames dropped before ``number``, or None if the frame is late (discarded)."""
+    def _sequence(self, number: int, received: float) -> int | None:
+        """Frames dropped before ``number``, or None if the frame is stale or rejected.
+
+        Nothing is committed here: a frame moves the sequence only once it is accepted.
+        """
         last = self._last_frame_number
         if last is None:
-            self._last_frame_number = number
             return 0
         gap = number - last
-        if 0 < gap <= _MAX_GAP:
-            self._last_frame_number = number
-            self.frames_dropped += gap - 1
+        ahead = _REORDER_WINDOW + MAX_FRAME_RATE_HZ * max(received - self._last_accept_s, 0.0)
+        if 0 < gap <= ahead:
+            self._run_number, self._run_length = None, 0
             return gap - 1
         if -_REORDER_WINDOW <= gap <= 0:
             self.frames_stale += 1
             return None
-        self.resyncs += 1
-        self._last_frame_number = number
-        return 0
+        # Off the sequence: a forged or replayed frame, or the first frames of a restarted stream.
+        run = self._run_number
+        self._run_length = self._run_length + 1 if run is not None and 0 < number - run \
+            <= _REORDER_WINDOW else 1
+        self._run_number = number
+        if self._run_length >= RESYNC_FRAMES:
+            self._run_number, self._run_length = None, 0
+            self.resyncs += 1
+            self._last_P_mm = None  # a new stream: its first P has nothing to be compared with
+            return 0
+        direction = "backwards" if gap < 0 else "ahead"
+        return self._reject("frame_jump", f"frame number {number} jumps {direction} of {last}",
+                            frame=True)
+
+    def _plausible(self, frame: MocapFrame) -> bool:
+        """Whether P lies in the workspace box and moved no faster than the robot can."""
+        cfg = self.config
+        P = frame.P_mm
+        if cfg.workspace_min_mm is not None and not (
+                np.all(P >= cfg.workspace_min_mm) and np.all(P <= cfg.workspace_max_mm)):
+            self._reject("outside_workspace", f"frame {frame.frame_number}: P = "
+                         f"{np.round(P, 1).tolist()} mm outside the workspace", frame=True)
+            return False
+        if cfg.max_speed_mm_s > 0 and self._last_P_mm is not None:
+            dt = received_dt = frame.receive_time_s - self._last_accept_s
+            stamp_dt = frame.timestamp_s - self._last_timestamp_s
+            if 0.0 < stamp_dt < 60.0:  # a sane server clock; kernel stamps may bunch frames
+                dt = max(received_dt, stamp_dt)
+            moved = float(np.linalg.norm(P - self._last_P_mm))
+            if moved > cfg.max_speed_mm_s * max(dt, 0.0) + _SPEED_SLACK_MM:
+                self._reject("too_fast", f"frame {frame.frame_number}: P moved {moved:.1f} mm in "
+                             f"{max(dt, 0.0) * 1e3:.1f} ms", frame=True)
+                return False
+        return True
+
+    def _accept(self, frame: MocapFrame) -> None:
+        self._last_frame_number = frame.frame_number
+        self._last_accept_s = frame.receive_time_s
+        self._last_timestamp_s = frame.timestamp_s
+        self._last_P_mm = frame.P_mm
+        self.frames_dropped += frame.dropped_before
+        self.frames_received += 1
 
     def _extract(self, frame: FrameOfData, received: float, dropped: int) -> MocapFrame | None:
         cfg = self.config
@@ -517,7 +638,6 @@ class NatNetClient:
         p_mm = cfg.transform.to_robot(p_capture)
         if not float(np.max(np.abs(p_mm))) <= cfg.max_abs_position_mm:
             return self._untracked()
-        self.frames_received += 1
         return MocapFrame(frame_number=frame.frame_number, timestamp_s=frame.timestamp_s,
                           receive_time_s=received,
                           markers_mm=cfg.transform.to_robot(markers_capture).reshape(-1, 3),
@@ -611,12 +731,12 @@ class NatNetClient:
             except OSError:
                 continue  # ICMP port unreachable: no server yet; keep asking until the deadline
             if addr[0] != self.config.server_address:
-                self.packets_rejected += 1
+                self._reject("foreign_host", f"datagram from {addr[0]}, not the server")
                 continue
             try:
                 got_id, payload = decode_packet(data)
-            except ProtocolError:
-                self.packets_rejected += 1
+            except ProtocolError as exc:
+                self._reject("malformed", str(exc))
                 continue
             if got_id == message_id:
                 return payload
@@ -634,8 +754,8 @@ class NatNetClient:
                     "and are the address and command port right?)")
             try:
                 return decode_server_info(payload)
-            except ProtocolError:
-                self.packets_rejected += 1
+            except ProtocolError as exc:
+                self._reject("malformed", str(exc))
 
     def _query_bitstream(self) -> tuple[int, int] | None:
         """The version Motive 3+ actually streams ("Bitstream" request), which a user may have
