@@ -1,10 +1,12 @@
 """The crash-safe CSV log: flushed rows, a cut last line ignored, bad files rejected."""
 
+import sys
+
 import numpy as np
 import pytest
 
 from softtripod.errors import DataFileError
-from softtripod.hardware.robot_log import LOG_COLUMNS, RobotLog, read_robot_log
+from softtripod.hardware.robot_log import LOG_COLUMNS, RobotLog, check_log_path, read_robot_log
 
 
 def test_round_trip_and_rows_on_disk_before_close(tmp_path):
@@ -44,5 +46,28 @@ def test_bad_files(tmp_path):
 
 
 def test_an_uncreatable_log_is_a_clear_error(tmp_path):
+    (tmp_path / "file.txt").write_text("x")
     with pytest.raises(DataFileError, match="cannot create the log"):
-        RobotLog(tmp_path / "missing-dir" / "log.csv").open()
+        RobotLog(tmp_path / "file.txt" / "log.csv").open()
+    log = RobotLog(tmp_path / "missing-dir" / "log.csv").open()  # missing directories are made
+    log.close()
+    assert (tmp_path / "missing-dir" / "log.csv").read_text().startswith("# softtripod")
+
+
+def test_check_log_path_refuses_without_touching_anything(tmp_path):
+    (tmp_path / "file.txt").write_text("x")
+    with pytest.raises(DataFileError, match="file.txt is not a directory"):
+        check_log_path(tmp_path / "file.txt" / "sub" / "log.csv")
+    with pytest.raises(DataFileError, match="not a regular file"):
+        check_log_path(tmp_path)
+    assert check_log_path(tmp_path / "a" / "b" / "log.csv") == tmp_path / "a" / "b" / "log.csv"
+    assert check_log_path(tmp_path / "file.txt") == tmp_path / "file.txt"
+    assert [p.name for p in tmp_path.iterdir()] == ["file.txt"]  # nothing made
+    assert (tmp_path / "file.txt").read_text() == "x"             # nothing truncated
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux's /proc")
+def test_check_log_path_refuses_an_unwritable_directory():
+    # /proc takes no new files, whoever runs the test (chmod does not stop root)
+    with pytest.raises(DataFileError, match="/proc is not writable"):
+        check_log_path("/proc/softtripod-logs/log.csv")

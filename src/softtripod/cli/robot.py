@@ -2,7 +2,10 @@
 
 The controller runs paced by motion-capture frames (or a timer), with a live status line on
 stderr (rate, jitter, error), a crash-safe CSV log (one flushed row per cycle) and a clean stop on
-SIGINT/SIGTERM or after ``--duration``: the servos always end at the configured safe pose. The file's
+SIGINT/SIGTERM or after ``--duration``: the servos end at the configured safe pose, and the summary says
+whether that pose was actually written. Nothing is written (log or summary) before the servo port,
+the motion capture and the output paths have been checked. Exit code 0 for a run stopped by
+``--duration`` or a signal with the safe pose sent, 1 otherwise. The file's
 tables are described in :mod:`softtripod.hardware.config`; ``--serial`` and the NatNet options
 override its endpoints (handy with the JSON line of ``softtripod emulate``).
 """
@@ -76,17 +79,28 @@ def _json_safe(value):
 
 
 def run(args: argparse.Namespace) -> int:
-    """Load the file, run the loop until it stops, print the summary; returns 0 (1 on loss-stop).
+    """Load the file, run the loop until it stops, print the summary.
 
     Parameters
     ----------
     args : argparse.Namespace
         Parsed arguments of :func:`add_parser`.
+
+    Returns
+    -------
+    int
+        0 when the run stopped on ``--duration`` or a signal and the safe pose was sent; 1 when
+        it stopped on a fault (capture loss, servo link, silent board) or the safe pose could not
+        be written.
     """
+    from ..errors import DataFileError
     from ..hardware.config import load_robot_config
-    from ..hardware.robot_loop import run_robot
+    from ..hardware.robot_log import check_log_path
+    from ..hardware.robot_loop import FAILED_STOPS, run_robot
 
     config = _with_overrides(load_robot_config(args.config), args)
+    if args.summary:
+        check_log_path(args.summary)
     if args.calibrate:
         from ..hardware.calibration import calibrate_robot, transform_toml
 
@@ -97,6 +111,10 @@ def run(args: argparse.Namespace) -> int:
     report = _json_safe(dataclasses.asdict(summary))
     print(json.dumps(report), flush=True)
     if args.summary:
-        with open(args.summary, "w", encoding="utf-8") as fh:
-            json.dump(report, fh, indent=2)
-    return 1 if summary.stop_reason == "mocap_loss" else 0
+        try:
+            with open(args.summary, "w", encoding="utf-8") as fh:
+                json.dump(report, fh, indent=2)
+        except OSError as exc:
+            raise DataFileError(f"{args.summary}: cannot write the summary: {exc}") from exc
+    failed = summary.stop_reason in FAILED_STOPS or not summary.safe_pose_sent
+    return 1 if failed else 0

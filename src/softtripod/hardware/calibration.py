@@ -9,6 +9,8 @@ servos end at the safe pose whatever happens. :func:`transform_toml` writes the 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..config import dumps_toml, from_dict, to_dict
@@ -45,6 +47,8 @@ def calibrate_robot(config: RobotConfig):
     if cal is None:
         raise ConfigError("missing table 'calibration' (poses_deg, points_mm) for --calibrate")
     mocap = from_dict(NatNetClientConfig, dict(config.mocap), "mocap")
+    # The workspace box is in the robot frame, which the transform being fitted defines.
+    mocap = dataclasses.replace(mocap, workspace_min_mm=None, workspace_max_mm=None)
     with ServoDriver(config.servo) as driver, NatNetClient(mocap) as client:
         return calibrate_transform(client, driver.move_to, np.radians(cal.poses_deg),
                                    cal.points_mm, settle_s=cal.settle_s, samples=cal.samples,

@@ -81,6 +81,10 @@ class ServoDriverConfig:
         Serial write timeout, s.
     kit_min_deg, kit_max_deg : int
         Kit only: the sketch's clamp, board degrees (60..180).
+    max_unanswered : int
+        MegaPi only: the loop stops ("board_silent") once this many commands in a row went
+        without the board's "ok" replies (default 120: 1 s at 120 Hz); it warns from 20. 0: never
+        stop (still counted and warned about).
     """
 
     protocol: Literal["kit", "megapi"] = "kit"
@@ -97,9 +101,14 @@ class ServoDriverConfig:
     write_timeout_s: float = 0.2
     kit_min_deg: int = KIT_MIN_DEG
     kit_max_deg: int = KIT_MAX_DEG
+    max_unanswered: int = 120
 
     def __post_init__(self):
         owner = "ServoDriverConfig"
+        if isinstance(self.max_unanswered, bool) or not isinstance(self.max_unanswered, int) \
+                or self.max_unanswered < 0:
+            raise ValueError(f"The 'max_unanswered' parameter of {owner} must be an integer >= 0; "
+                             f"got {self.max_unanswered!r}")
         if self.protocol not in ("kit", "megapi"):
             raise ValueError(f"The 'protocol' parameter of {owner} must be 'kit' or 'megapi'; "
                              f"got {self.protocol!r}")

@@ -13,13 +13,14 @@ capture is lost and "resume" when it comes back (those rows hold NaN where nothi
 from __future__ import annotations
 
 import math
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import DataFileError
 
-__all__ = ["LOG_COLUMNS", "RobotLog", "read_robot_log"]
+__all__ = ["LOG_COLUMNS", "RobotLog", "check_log_path", "read_robot_log"]
 
 LOG_COLUMNS = (
     ["cycle", "event", "t_s", "frame"]
@@ -29,6 +30,53 @@ LOG_COLUMNS = (
     + ["error_mm", "compute_us", "period_ms"]
 )
 _NAN3 = (math.nan, math.nan, math.nan)
+
+
+def check_log_path(path: str | Path) -> Path:
+    """Check that a file can be written at ``path`` without creating or changing anything.
+
+    The nearest existing ancestor must be a writable directory (missing directories will be
+    created by :meth:`RobotLog.open`), and an existing ``path`` a writable regular file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    DataFileError
+        The path lies under a file, names a directory, or is not writable.
+    """
+    path = Path(path)
+    if path.exists():
+        if not path.is_file():
+            raise DataFileError(f"{path}: cannot write the file: not a regular file")
+        try:
+            with path.open("ab"):  # append mode: opening truncates nothing
+                pass
+        except OSError as exc:
+            raise DataFileError(f"{path}: cannot write the file: {exc.strerror}") from exc
+        return path
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise DataFileError(f"{path}: cannot create the file: {parent} is not a directory")
+    try:
+        # A nameless file, gone on close: permissions, read-only mounts and pseudo file systems
+        # all answer as they would for the real file (os.access says yes to root everywhere).
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as exc:
+        raise DataFileError(f"{path}: cannot create the file: {parent} is not writable "
+                            f"({exc.strerror})") from exc
+    return path
 
 
 class RobotLog:
@@ -46,14 +94,15 @@ class RobotLog:
         self.rows = 0
 
     def open(self) -> "RobotLog":
-        """Create the file and write the header; returns self.
+        """Create the file (and its missing directories) and write the header; returns self.
 
         Raises
         ------
         DataFileError
-            The file cannot be created (missing directory, no permission).
+            The file cannot be created (a file in the way, no permission).
         """
         try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
             self._fh = self.path.open("w", encoding="ascii", newline="")
         except OSError as exc:
             raise DataFileError(f"{self.path}: cannot create the log: {exc}") from exc

@@ -17,6 +17,15 @@ driver's own watchdog then holds the last command and reports its stall), logs a
 reports on the status stream, and either waits for frames and resumes (resetting the controller,
 whose differentiator cannot bridge the gap) or stops, as configured. Every exit path (duration,
 stop event, SIGINT/SIGTERM, loss, an exception) closes the driver, which ramps to the safe pose.
+
+Servo faults stop the loop too: a failed write (the link is gone: "serial_link") and, on the
+MegaPi, more than ``max_unanswered`` commands in a row without the board's reply
+("board_silent"; a warning from :data:`UNANSWERED_WARNING` on). The final status line and the
+summary say whether the safe pose was actually written (``safe_pose_sent``), how many writes
+failed, and the capture client's rejection counters and last error.
+
+Nothing is written to the log before the devices are open and the first frame has arrived: a
+wrong serial port or a silent server leaves an existing log untouched.
 """
 
 from __future__ import annotations
@@ -27,7 +36,6 @@ import signal
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import IO, Callable
 
 import numpy as np
@@ -36,14 +44,18 @@ from ..config import from_dict
 from ..errors import ConfigError, HardwareTimeout
 from .config import ReferenceConfig, RobotConfig
 from .replica import ServoReplica
-from .robot_log import RobotLog
-from .servo_driver import ServoDriver
+from .robot_log import RobotLog, check_log_path
+from .servo_driver import SerialLinkError, ServoDriver
 
 __all__ = ["LoopSummary", "RobotLoop", "run_robot", "build_reference", "timing_figures",
-           "check_link_budget"]
+           "check_link_budget", "FAILED_STOPS", "UNANSWERED_WARNING"]
 
 #: How long the loop waits for the very first frame, s.
 STARTUP_TIMEOUT_S = 3.0
+#: MegaPi: commands in a row without a reply after which the status line warns.
+UNANSWERED_WARNING = 20
+#: Stop reasons after which the run counts as failed (the CLI exits 1).
+FAILED_STOPS = ("mocap_loss", "serial_link", "board_silent", "error")
 
 
 def build_reference(config: ReferenceConfig, P0_mm):
@@ -120,7 +132,9 @@ class LoopSummary:
     duration_s : float
         Wall time from the first frame to the stop, s.
     stop_reason : str
-        "duration", "stop_event", "signal", "mocap_loss" or "error".
+        "duration"; "signal" (SIGINT/SIGTERM, from :func:`run_robot`) or "stop_event" (the
+        caller's event); "mocap_loss"; "serial_link" (a servo write failed); "board_silent"
+        (MegaPi replies missing past ``max_unanswered``); "error" (an exception).
     mocap_losses : int
         Times the capture watchdog declared a loss.
     resumes : int
@@ -135,6 +149,19 @@ class LoopSummary:
         :func:`timing_figures` of the run.
     log_path : str
         The CSV log ("" if none).
+    safe_pose_sent : bool
+        Whether the ramp to the safe pose was written without error at the end.
+    last_board_deg : list of float or None
+        Board degrees of the last frame written without error.
+    driver_write_failures : int
+        Servo writes that failed (loop, watchdog or closing ramp).
+    driver_error : str or None
+        Why the first servo write failed.
+    replies_missing : int
+        MegaPi: commands whose replies never arrived (0 for the kit).
+    mocap : dict
+        The capture client's counters (``packets_rejected``, ``frames_rejected``,
+        ``rejections`` by reason, ...) and ``last_error``.
     """
 
     cycles: int = 0
@@ -147,6 +174,12 @@ class LoopSummary:
     final_error_mm: float = math.nan
     timing: dict = dataclasses.field(default_factory=dict)
     log_path: str = ""
+    safe_pose_sent: bool = False
+    last_board_deg: list | None = None
+    driver_write_failures: int = 0
+    driver_error: str | None = None
+    replies_missing: int = 0
+    mocap: dict = dataclasses.field(default_factory=dict)
 
 
 class RobotLoop:
@@ -170,10 +203,17 @@ class RobotLoop:
         Estimates the applied angles at capture times.
     status_stream : file-like or None
         Where the live status line goes (None: nowhere).
+
+    Attributes
+    ----------
+    stop_cause : str
+        The stop reason reported when the stop event is set ("stop_event"; :func:`run_robot`'s
+        signal handler sets "signal" first).
     """
 
     def __init__(self, controller, driver: ServoDriver, source, reference: Callable, config,
                  replica: ServoReplica, status_stream: IO[str] | None = None):
+        self.stop_cause = "stop_event"
         self.controller = controller
         self.driver = driver
         self.source = source
@@ -228,7 +268,10 @@ class RobotLoop:
 
     # ----------------------------------------------------------------- run
     def run(self, stop_event: threading.Event | None = None) -> LoopSummary:
-        """Run until the duration elapses, ``stop_event`` is set, or capture is lost for good.
+        """Run until the duration elapses, ``stop_event`` is set, capture is lost for good or
+        the servo link fails.
+
+        The driver is opened and the first frame awaited before the log is created.
 
         Parameters
         ----------
@@ -241,19 +284,25 @@ class RobotLoop:
 
         Raises
         ------
+        SerialLinkError
+            The servo endpoint cannot be opened (the log is not touched).
         HardwareTimeout
-            No frame arrives within 3 s of the start.
+            No frame arrives within 3 s of the start (the log is not touched).
+        DataFileError
+            The log cannot be created.
         """
         cfg = self.config
         stop_event = stop_event or threading.Event()
         self.summary = summary = LoopSummary(log_path=cfg.log_path)
-        log = RobotLog(cfg.log_path).open() if cfg.log_path else None
+        log = None
         st = None
         try:
             self._warm_up()
-            st = self._start(log)
+            st = self._start()
+            # Only now, with the board open and the capture streaming, is the log (re)written.
+            st.log = log = RobotLog(cfg.log_path).open() if cfg.log_path else None
             while True:
-                reason = self._stop_reason(st, stop_event)
+                reason = self._stop_reason(st, stop_event) or self._servo_fault(st)
                 if reason:
                     summary.stop_reason = reason
                     break
@@ -276,16 +325,48 @@ class RobotLoop:
             self.driver.close()
             if log:
                 log.close()
-            summary.driver_stalls = self.driver.watchdog_trips
-            summary.timing = timing_figures(st.periods if st else [], st.computes if st else [])
-        fig = summary.timing
-        self._status(f"stopped ({summary.stop_reason}) after {summary.cycles} cycles, "
-                     f"{summary.duration_s:.2f} s: rate {fig['rate_hz']:.1f} Hz, jitter p99 "
-                     f"{fig['jitter_p99_ms']:.2f} ms, compute p99 {fig['compute_p99_us']:.0f} us, "
-                     f"final |e| {summary.final_error_mm:.2f} mm; servos at the safe pose", final=True)
+            self._fill_summary(st)
+        self._status(self._final_line(), final=True)
         return summary
 
-    def _start(self, log) -> "_LoopState":
+    def _fill_summary(self, st) -> None:
+        summary, driver = self.summary, self.driver
+        summary.driver_stalls = driver.watchdog_trips
+        summary.timing = timing_figures(st.periods if st else [], st.computes if st else [])
+        summary.safe_pose_sent = bool(driver.safe_pose_sent)
+        summary.last_board_deg = driver.last_written_deg
+        summary.driver_write_failures = driver.write_failures
+        summary.driver_error = driver.link_error
+        summary.replies_missing = driver.replies_missing
+        counters = getattr(self.source, "counters", None)
+        if callable(counters):
+            summary.mocap = {**counters(), "last_error": getattr(self.source, "last_error", None)}
+
+    def _final_line(self) -> str:
+        """The end-of-run status line: what ran, and what was and was not sent to the servos."""
+        s, fig = self.summary, self.summary.timing
+        text = (f"stopped ({s.stop_reason}) after {s.cycles} cycles, {s.duration_s:.2f} s: rate "
+                f"{fig['rate_hz']:.1f} Hz, jitter p99 {fig['jitter_p99_ms']:.2f} ms, compute p99 "
+                f"{fig['compute_p99_us']:.0f} us, final |e| {s.final_error_mm:.2f} mm")
+        if s.safe_pose_sent:
+            text += "; servos at the safe pose"
+        else:
+            last = "none" if s.last_board_deg is None else \
+                "(" + ", ".join(f"{v:g}" for v in s.last_board_deg) + ") board deg"
+            text += (f"; safe pose NOT sent ({s.driver_error or 'the servo link failed'}); last "
+                     f"command written: {last}")
+        if s.driver_write_failures or s.driver_stalls:
+            text += f"; servo writes failed: {s.driver_write_failures}, stalls: {s.driver_stalls}"
+        if s.replies_missing > 1:  # the last command's replies may still be on their way
+            text += f"; board replies missing for {s.replies_missing} commands"
+        m = s.mocap
+        if m.get("packets_rejected") or m.get("frames_rejected"):
+            text += (f"; capture rejected {m['packets_rejected']} packets and "
+                     f"{m['frames_rejected']} frames {m.get('rejections', {})}, last: "
+                     f"{m.get('last_error')}")
+        return text
+
+    def _start(self) -> "_LoopState":
         """Servos to the safe pose, first frame, controller and replica reset at t = 0."""
         u0 = self.driver.open()
         frame = self._newest(STARTUP_TIMEOUT_S)
@@ -295,16 +376,33 @@ class RobotLoop:
         self.replica.reset(u0, 0.0)
         self.controller.reset(P, 0.0, u0)
         now = time.monotonic()
-        return _LoopState(log=log, reference=self.reference(P), clock0=self._capture_time(frame),
+        return _LoopState(log=None, reference=self.reference(P), clock0=self._capture_time(frame),
                           start_wall=now, last_frame_no=frame.frame_number, last_frame_wall=now,
                           next_status=now, next_tick=now)
 
     def _stop_reason(self, st: "_LoopState", stop_event: threading.Event) -> str:
         if stop_event.is_set():
-            return "stop_event"
+            return self.stop_cause
         duration = self.config.duration_s
         if duration is not None and time.monotonic() - st.start_wall >= duration:
             return "duration"
+        return ""
+
+    def _servo_fault(self, st: "_LoopState") -> str:
+        """"serial_link" once a servo write failed, "board_silent" once the MegaPi stopped
+        answering; "" otherwise (warns once from :data:`UNANSWERED_WARNING` unanswered)."""
+        driver = self.driver
+        if driver.link_error is not None:
+            self._status(f"servo link lost: {driver.link_error}; stopping", final=True)
+            return "serial_link"
+        if driver.board_silent:
+            self._status(f"servo board silent: {driver.unanswered} commands without a reply "
+                         f"(limit {driver.config.max_unanswered}); stopping", final=True)
+            return "board_silent"
+        if driver.unanswered >= UNANSWERED_WARNING and not st.warned_unanswered:
+            st.warned_unanswered = True
+            self._status(f"servo board: {driver.unanswered} commands without a reply; the loop "
+                         f"stops at {driver.config.max_unanswered}", final=True)
         return ""
 
     def _pace(self, st: "_LoopState", stop_event: threading.Event) -> float:
@@ -366,7 +464,11 @@ class RobotLoop:
         c0 = time.perf_counter_ns()
         u_cmd = self.controller.step(P, t, ref, u_applied)
         compute = (time.perf_counter_ns() - c0) * 1e-9
-        u_sent = self.driver.send(u_cmd)
+        try:
+            u_sent = self.driver.send(u_cmd)
+        except (SerialLinkError, HardwareTimeout):
+            return  # counted by the driver; the next pass of the loop stops on it
+
         self.replica.command(u_sent, time.monotonic() - st.clock0)
         error = float(np.linalg.norm(ref[0] - P))
         period = math.nan if st.last_cycle_wall is None else now - st.last_cycle_wall
@@ -406,6 +508,7 @@ class _LoopState:
     last_cycle_wall: float | None = None
     in_loss: bool = False
     loss_start: float = 0.0
+    warned_unanswered: bool = False
     cycle: int = 0
     periods: list = dataclasses.field(default_factory=list)
     computes: list = dataclasses.field(default_factory=list)
@@ -485,8 +588,10 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
     ------
     ConfigError
         A table of the file is invalid (the message names the key).
+    DataFileError
+        The log's directory cannot be created or written (checked before anything opens).
     SerialLinkError, HardwareTimeout
-        The board or the motion capture does not answer.
+        The board or the motion capture does not answer (no log is written).
     """
     from ..control.factory import build_controller
     from ..simulation.servo import ServoConfig, ServoModel
@@ -510,28 +615,26 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
     mocap_cfg = from_dict(NatNetClientConfig, dict(config.mocap), "mocap")
     replica = ServoReplica(ServoModel(servo_cfg), latency_s=loop_cfg.command_latency_s)
     stop_event = stop_event or threading.Event()
-    previous = {}
-    received = []
+    if loop_cfg.log_path:
+        check_log_path(loop_cfg.log_path)  # before anything moves; creates nothing
+    client = NatNetClient(mocap_cfg)
+    loop = RobotLoop(controller, ServoDriver(config.servo), client,
+                     lambda P0: build_reference(config.reference, P0), loop_cfg, replica,
+                     status_stream=status_stream)
 
     def _on_signal(signum, _frame):
-        received.append(signum)
+        loop.stop_cause = "signal"
         stop_event.set()
 
+    previous = {}
     if handle_signals and threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, _on_signal)
-    if loop_cfg.log_path:
-        Path(loop_cfg.log_path).parent.mkdir(parents=True, exist_ok=True)
     try:
-        driver = ServoDriver(config.servo)
-        with NatNetClient(mocap_cfg) as client:
-            loop = RobotLoop(controller, driver, client,
-                             lambda P0: build_reference(config.reference, P0), loop_cfg, replica,
-                             status_stream=status_stream)
-            summary = loop.run(stop_event)
+        # The capture first (it moves nothing), then the loop opens the board, waits for the
+        # first frame, and only then creates the log.
+        with client:
+            return loop.run(stop_event)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    if received:
-        summary.stop_reason = "signal"
-    return summary

@@ -8,7 +8,11 @@ Safety lives here, not only in the controller (the controller may be wrong, the 
   command (the servos hold), counts and reports the stall, and keeps holding until commands resume;
 * :meth:`ServoDriver.close` ramps to the safe pose at the rate limit; use the driver as a context
   manager (or in ``try/finally``) so that exceptions and signals end at the safe pose too
-  (:func:`softtripod.hardware.robot_loop.run_robot` turns SIGINT/SIGTERM into a clean stop).
+  (:func:`softtripod.hardware.robot_loop.run_robot` turns SIGINT/SIGTERM into a clean stop);
+* nothing fails silently: every failed write (from the loop, the watchdog or the ramp of
+  :meth:`ServoDriver.close`) is counted in ``write_failures`` and kept in ``link_error``;
+  ``safe_pose_sent`` says whether the closing ramp was written; MegaPi commands the board did not
+  answer are counted (``unanswered``, ``replies_missing``).
 
 Angle mapping per servo i: ``board_deg = offset_deg[i] + sign[i] * degrees(u_i)``.
 """
@@ -86,6 +90,21 @@ class ServoDriver:
         Called from the watchdog thread as ``on_stall(seconds_since_last_command)`` when a stall
         starts; keep it short, the watchdog waits for it.
 
+    Attributes
+    ----------
+    commands_sent, commands_limited, watchdog_trips, acks_received : int
+        Frames written; commands changed by the limits; stalls; MegaPi "ok" replies read.
+    write_failures : int
+        Writes that failed or timed out (the link is then considered lost).
+    link_error : str or None
+        Why the first write failed; None while the link works.
+    safe_pose_sent : bool or None
+        After :meth:`close`: whether the ramp to the safe pose was written and drained without
+        error (None before close). True means the bytes left this side of the link.
+    unanswered : int
+        MegaPi: commands written since the board's last reply (0 for the kit, which never
+        replies).
+
     Notes
     -----
     ``open()`` first, then ``send()`` at the loop's rate; ``close()`` (idempotent) ramps to the safe
@@ -106,6 +125,10 @@ class ServoDriver:
         self.commands_limited = 0
         self.watchdog_trips = 0
         self.acks_received = 0
+        self.write_failures = 0
+        self.link_error: str | None = None
+        self.safe_pose_sent: bool | None = None
+        self.unanswered = 0
         self._ack_tail = b""
 
     # ----------------------------------------------------------------- properties
@@ -124,6 +147,25 @@ class ServoDriver:
         """Whole board degrees of the last frame written, (3,)."""
         self._require_open()
         return self._last_board.astype(float)
+
+    @property
+    def last_written_deg(self) -> list[float] | None:
+        """Board degrees of the last frame written without error, open or closed (None: none)."""
+        return None if self._last_board is None else self._last_board.astype(float).tolist()
+
+    @property
+    def replies_missing(self) -> int:
+        """MegaPi: commands written whose three "ok" replies have not (all) arrived (0: kit)."""
+        if self.config.protocol != "megapi":
+            return 0
+        return max(0, self.commands_sent - self.acks_received // 3)
+
+    @property
+    def board_silent(self) -> bool:
+        """MegaPi: the board left more than ``config.max_unanswered`` commands in a row
+        unanswered (never with ``max_unanswered = 0``)."""
+        limit = self.config.max_unanswered
+        return self.config.protocol == "megapi" and limit > 0 and self.unanswered > limit
 
     @property
     def last_command_rad(self) -> np.ndarray:
@@ -163,6 +205,7 @@ class ServoDriver:
         except (serial.SerialException, ValueError, OSError) as exc:
             raise SerialLinkError(f"cannot open servo endpoint {cfg.endpoint!r}: {exc}") from exc
         safe = self._board_of(np.radians(cfg.safe_pose_deg))
+        self.safe_pose_sent = None
         self._last_board = safe
         self._state = DriverState.OPEN
         self._write(safe)
@@ -174,7 +217,8 @@ class ServoDriver:
     def close(self) -> None:
         """Ramp to the safe pose at the rate limit, stop the watchdog and close the port.
 
-        Safe to call twice, and after a failed write (then it only releases the port).
+        Never raises on a broken link (it runs on every exit path): a failed ramp is recorded in
+        ``safe_pose_sent = False``, ``write_failures`` and ``link_error``. Safe to call twice.
         """
         if self._state is DriverState.CLOSED:
             return
@@ -183,8 +227,9 @@ class ServoDriver:
             self._watchdog.join(timeout=2.0)
         try:
             self.go_safe()
+            self.safe_pose_sent = True
         except SofttripodError:
-            pass
+            self.safe_pose_sent = False  # the failure is in write_failures and link_error
         finally:
             self._state = DriverState.CLOSED
             try:
@@ -231,8 +276,9 @@ class ServoDriver:
         reached = self.move_to(np.radians(self.config.safe_pose_deg))
         try:
             self._port.flush()  # the safe pose must leave before the port closes
-        except (serial.SerialException, OSError):
-            pass
+        except (serial.SerialException, OSError) as exc:
+            raise self._failed(SerialLinkError(
+                f"servo endpoint {self.config.endpoint!r}: drain failed: {exc}")) from exc
         return reached
 
     def __enter__(self) -> "ServoDriver":
@@ -314,14 +360,24 @@ class ServoDriver:
                 # kernel sends queued bytes anyway. go_safe() drains once at the end.
                 self._port.write(frame)
             except serial.SerialTimeoutException as exc:
-                raise HardwareTimeout(f"servo endpoint {self.config.endpoint!r}: write timed out "
-                                      f"after {self.config.write_timeout_s} s") from exc
+                raise self._failed(HardwareTimeout(
+                    f"servo endpoint {self.config.endpoint!r}: write timed out after "
+                    f"{self.config.write_timeout_s} s")) from exc
             except (serial.SerialException, OSError) as exc:
-                raise SerialLinkError(f"servo endpoint {self.config.endpoint!r}: write failed: {exc}") from exc
+                raise self._failed(SerialLinkError(
+                    f"servo endpoint {self.config.endpoint!r}: write failed: {exc}")) from exc
             self._last_board = np.asarray(board, dtype=float).copy()
             self._last_send = time.monotonic()
             self.commands_sent += 1
+            self.unanswered += 1
             self._drain_replies()
+
+    def _failed(self, exc: SofttripodError) -> SofttripodError:
+        """Count a failed write and keep the first reason; returns ``exc`` to raise."""
+        self.write_failures += 1
+        if self.link_error is None:
+            self.link_error = str(exc)
+        return exc
 
     def _drain_replies(self) -> None:
         """Read (without waiting) what the board sent back; count MegaPi "ok" replies."""
@@ -331,7 +387,10 @@ class ServoDriver:
             return
         if data and self.config.protocol == "megapi":
             text = self._ack_tail + data
-            self.acks_received += text.count(MEGAPI_ACK)
+            acks = text.count(MEGAPI_ACK)
+            self.acks_received += acks
+            if acks:
+                self.unanswered = 0
             self._ack_tail = text[-(len(MEGAPI_ACK) - 1):]
 
     def _watch(self) -> None:
@@ -347,7 +406,7 @@ class ServoDriver:
                 try:
                     self._write(self._last_board)
                 except SofttripodError:
-                    return
+                    return  # counted in write_failures and link_error: the loop reads them
                 if starting:
                     self._state = DriverState.STALLED
                     self.watchdog_trips += 1
