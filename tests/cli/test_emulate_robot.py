@@ -107,7 +107,7 @@ def test_a_signal_leaves_the_servos_at_the_safe_pose(tmp_path, signum):
         while emulated.board.last_deg.tolist() != [175.0, 175.0, 175.0] and time.monotonic() < end:
             time.sleep(0.01)
         assert emulated.board.last_deg.tolist() == [175.0, 175.0, 175.0]
-        assert "servos at the safe pose" in err and "rate" in err
+        assert "stopped (signal)" in err and "servos at the safe pose" in err and "rate" in err
         log = read_robot_log(tmp_path / "log.csv")
         assert (log["event"] == "control").sum() == summary["cycles"]
 
@@ -157,5 +157,6 @@ def test_emulate_on_a_busy_port_is_a_one_line_error():
         proc = subprocess.run(CLI + ["emulate", "--command-port", str(busy.getsockname()[1]),
                                      "--data-port", "0", "--duration", "1"],
                               capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 1
-    assert "Address already in use" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert proc.returncode == 2
+    assert "already in use; choose another with --command-port" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1

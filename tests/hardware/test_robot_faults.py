@@ -1,0 +1,144 @@
+"""Faults of the real-time loop: a lost servo link, a silent MegaPi board, a wrong serial port, a
+signal; what the loop does and what it reports (docs/hardware.md, "Faults and what the loop does")."""
+
+import io
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from softtripod.config import from_dict
+from softtripod.errors import HardwareTimeout
+from softtripod.hardware.config import LoopConfig, ReferenceConfig, RobotConfig, ServoDriverConfig
+from softtripod.hardware.emulated_robot import EmulatedRobot, build_emulated_plant
+from softtripod.hardware.replica import ServoReplica
+from softtripod.hardware.robot_loop import FAILED_STOPS, RobotLoop, build_reference, run_robot
+from softtripod.hardware.servo_driver import SerialLinkError, ServoDriver
+from softtripod.hardware.servo_emulator import ServoBoardEmulator
+from softtripod.simulation.servo import ServoModel
+
+pytestmark = [pytest.mark.network, pytest.mark.timeout(60)]
+
+REST = np.array([0.0, 30.0, 0.0])
+
+
+class MuteBoard(ServoBoardEmulator):
+    """A MegaPi that reads and obeys every frame but never sends its "ok" replies."""
+
+    def _handle(self, data):
+        super()._handle(data)
+        return b""
+
+
+def _loop(tmp_path, controller, source, servo, status, **loop_kw):
+    cfg = LoopConfig(log_path=str(tmp_path / "log.csv"), status_interval_s=0.0, **loop_kw)
+    ref = ReferenceConfig(kind="constant", point_mm=(0.0, 32.0, 0.0))
+    return RobotLoop(controller, ServoDriver(servo), source, lambda P0: build_reference(ref, P0),
+                     cfg, ServoReplica(ServoModel()), status_stream=status)
+
+
+@pytest.mark.parametrize("capture_too", [False, True], ids=["link-only", "link-and-capture"])
+def test_a_lost_servo_link_stops_the_loop_and_says_the_safe_pose_was_not_sent(
+        tmp_path, scripted_mocap, recording_controller, capture_too):
+    board = ServoBoardEmulator(ServoDriverConfig().board_protocol(), "pty").start()
+    source = scripted_mocap(lambda t: REST, rate_hz=200.0)
+    status = io.StringIO()
+    servo = ServoDriverConfig(endpoint=board.endpoint, watchdog_s=0.1)
+    loop = _loop(tmp_path, recording_controller(), source, servo, status, duration_s=5.0,
+                 on_mocap_loss="resume")
+    killed = []
+
+    def kill():  # the emulator dies: its pty closes (and, with capture_too, frames stop)
+        time.sleep(0.5)
+        if capture_too:
+            source.paused.set()
+        board.stop()
+        killed.append(time.monotonic())
+
+    threading.Thread(target=kill).start()
+    summary = loop.run()
+    stopped = time.monotonic()
+    assert summary.stop_reason == "serial_link" and summary.stop_reason in FAILED_STOPS
+    assert not summary.safe_pose_sent
+    assert summary.driver_write_failures >= 2          # the failed write, then the closing ramp
+    assert "write failed" in summary.driver_error
+    assert summary.last_board_deg is not None          # what last reached the link, board deg
+    text = status.getvalue()
+    assert "servo link lost" in text and "safe pose NOT sent" in text
+    assert "servos at the safe pose" not in text
+    # it stops within a cycle (link only) or within the watchdog period (capture gone too)
+    assert stopped - killed[0] < (0.5 if capture_too else 0.2), stopped - killed[0]
+
+
+def test_a_megapi_that_never_answers_is_warned_about_then_stops_the_loop(
+        tmp_path, scripted_mocap, recording_controller):
+    board = MuteBoard(ServoDriverConfig(protocol="megapi").board_protocol(), "pty").start()
+    try:
+        status = io.StringIO()
+        servo = ServoDriverConfig(protocol="megapi", endpoint=board.endpoint, max_unanswered=60)
+        loop = _loop(tmp_path, recording_controller(), scripted_mocap(lambda t: REST, rate_hz=200.0),
+                     servo, status, duration_s=5.0)
+        summary = loop.run()
+    finally:
+        board.stop()
+    assert summary.stop_reason == "board_silent" and summary.stop_reason in FAILED_STOPS
+    assert board.frames_received > 0                   # it read the commands
+    assert summary.cycles < 62 and summary.duration_s < 1.0
+    assert summary.replies_missing >= 60
+    text = status.getvalue()
+    assert "commands without a reply; the loop stops at 60" in text   # the warning, at 20
+    assert "servo board silent" in text
+
+
+def test_a_megapi_that_answers_runs_its_course(tmp_path, scripted_mocap, recording_controller):
+    board = ServoBoardEmulator(ServoDriverConfig(protocol="megapi").board_protocol(), "pty").start()
+    try:
+        servo = ServoDriverConfig(protocol="megapi", endpoint=board.endpoint, max_unanswered=60)
+        loop = _loop(tmp_path, recording_controller(), scripted_mocap(lambda t: REST, rate_hz=200.0),
+                     servo, io.StringIO(), duration_s=1.0)
+        summary = loop.run()
+    finally:
+        board.stop()
+    assert summary.stop_reason == "duration" and summary.safe_pose_sent
+    assert summary.cycles > 100 and summary.replies_missing <= 1
+
+
+def _robot_config(emulated, tmp_path, **servo):
+    tables = emulated.robot_tables()
+    tables["servo"].update(servo)
+    return from_dict(RobotConfig, {
+        "model": "synthetic", "controller": {"kind": "pid", "settling_time_s": 0.6}, **tables,
+        "loop": {"duration_s": 5.0, "log_path": str(tmp_path / "log.csv"),
+                 "status_interval_s": 0.0},
+        "reference": {"kind": "hold"}})
+
+
+def test_a_wrong_serial_port_leaves_an_existing_log_untouched(tmp_path):
+    log = tmp_path / "log.csv"
+    log.write_text("yesterday's run\n")
+    plant, dt = build_emulated_plant("nominal")
+    with EmulatedRobot(plant, command_port=0, data_port=0, dt_s=dt) as emulated:
+        cfg = _robot_config(emulated, tmp_path, endpoint=str(tmp_path / "no-such-tty"))
+        with pytest.raises(SerialLinkError, match="no-such-tty"):
+            run_robot(cfg, status_stream=None)
+        emulated.natnet.pause()
+        cfg = _robot_config(emulated, tmp_path, endpoint=emulated.board.endpoint)
+        with pytest.raises(HardwareTimeout, match="no motion-capture frame"):
+            run_robot(cfg, status_stream=None)         # no first frame: no log either
+    assert log.read_text() == "yesterday's run\n"
+
+
+def test_a_signal_is_reported_as_signal_everywhere(tmp_path):
+    plant, dt = build_emulated_plant("nominal")
+    with EmulatedRobot(plant, command_port=0, data_port=0, dt_s=dt) as emulated:
+        cfg = _robot_config(emulated, tmp_path)
+        threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+        status = io.StringIO()
+        summary = run_robot(cfg, status_stream=status)
+    assert summary.stop_reason == "signal" and summary.safe_pose_sent
+    assert "stopped (signal)" in status.getvalue()
+    assert summary.mocap["packets_rejected"] == 0 and summary.mocap["frames_received"] > 50
+    assert summary.mocap["last_error"] is None and summary.mocap["rejections"] == {}
