@@ -91,6 +91,7 @@ def test_a_megapi_that_never_answers_is_warned_about_then_stops_the_loop(
     text = status.getvalue()
     assert "commands without a reply; the loop stops at 60" in text   # the warning, at 20
     assert "servo board silent" in text
+    assert "safe pose written but not acknowledged" in text and "servos at the safe pose" not in text
 
 
 def test_a_megapi_that_answers_runs_its_course(tmp_path, scripted_mocap, recording_controller):

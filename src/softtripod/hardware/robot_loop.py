@@ -348,7 +348,10 @@ class RobotLoop:
         text = (f"stopped ({s.stop_reason}) after {s.cycles} cycles, {s.duration_s:.2f} s: rate "
                 f"{fig['rate_hz']:.1f} Hz, jitter p99 {fig['jitter_p99_ms']:.2f} ms, compute p99 "
                 f"{fig['compute_p99_us']:.0f} us, final |e| {s.final_error_mm:.2f} mm")
-        if s.safe_pose_sent:
+        if s.safe_pose_sent and s.replies_missing > 1:
+            # written to a MegaPi that stopped answering: nothing says it arrived
+            text += "; safe pose written but not acknowledged by the board"
+        elif s.safe_pose_sent:
             text += "; servos at the safe pose"
         else:
             last = "none" if s.last_board_deg is None else \
