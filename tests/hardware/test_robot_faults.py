@@ -52,7 +52,9 @@ def test_a_lost_servo_link_stops_the_loop_and_says_the_safe_pose_was_not_sent(
     killed = []
 
     def kill():  # the emulator dies: its pty closes (and, with capture_too, frames stop)
-        time.sleep(0.5)
+        deadline = time.monotonic() + 10.0
+        while (loop.summary is None or loop.summary.cycles < 50) and time.monotonic() < deadline:
+            time.sleep(0.01)  # first let the loop run (its warm-up may compile for a while)
         if capture_too:
             source.paused.set()
         board.stop()
