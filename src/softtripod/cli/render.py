@@ -6,6 +6,7 @@ Examples::
     softtripod render --angles-deg 20 5 5 --out tripod.png            # static pose
     softtripod render --angles-deg 20 5 5 --time 0.1 --out t.png      # 0.1 s after a step
     softtripod render --log run/log.csv --out run.gif                 # replay a run's angles
+    softtripod render --angles-deg 0 0 0 --out pose.vtu              # the mesh, for ParaView
 
 Angles are from the neutral (flat) pose, positive in the kit's working direction: the arm tip
 swings towards the centre and P comes down (``softtripod.model.frame``; 12 deg on all arms puts
@@ -14,6 +15,10 @@ P about 15.7 mm above the base, 20 deg about 7 mm on the coarse mesh).
 With ``--log`` the servo angles of the log (columns ``u_applied_*`` or ``u_*``, rad, or ``*_deg``)
 drive the FEM plant open loop; a ``.gif`` (or ``.mp4`` with ffmpeg) gets the whole run, a picture
 the pose at ``--time`` (default: the end).
+
+A ``.vtu`` output is the deformed mesh of the pose a picture would show, for ParaView
+(:func:`softtripod.viz.export.write_vtu`: tetrahedra, node positions in mm, cell data ``region``,
+point data ``displacement_mm`` from the construction pose) instead of a drawing.
 """
 
 from __future__ import annotations
@@ -43,7 +48,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                           + " ".join(f"{a:g}" for a in WORKING_POINT_DEG) + ")")
     src.add_argument("--log", type=Path, help="CSV log of a run whose servo angles are replayed")
     p.add_argument("--out", type=Path, required=True,
-                   help="output file: .png/.pdf/.svg/.jpg (picture) or .gif/.mp4 (animation)")
+                   help="output file: .png/.pdf/.svg/.jpg (picture), .gif/.mp4 (animation) or "
+                        ".vtu (the deformed mesh of a picture's pose, for ParaView)")
     p.add_argument("--time", type=float, default=None,
                    help="time of the picture, s: after a step from neutral to --angles-deg, or "
                         "into the --log replay (default: static pose, or end of the log)")
@@ -62,10 +68,14 @@ def run(args: argparse.Namespace) -> int:
     from ..viz.render import (ANIMATION_SUFFIXES, PICTURE_SUFFIXES, Pose, animate_poses,
                               render_pose, replay_angles)
 
+    from ..viz.export import VTU_SUFFIX, write_vtu
+
     suffix = args.out.suffix.lower()
-    if suffix not in PICTURE_SUFFIXES + ANIMATION_SUFFIXES:
-        raise ConfigError(f"--out must end in one of {', '.join(PICTURE_SUFFIXES + ANIMATION_SUFFIXES)}; "
-                          f"got {str(args.out)!r}")
+    outputs = PICTURE_SUFFIXES + ANIMATION_SUFFIXES + (VTU_SUFFIX,)
+    if suffix not in outputs:
+        raise ConfigError(f"--out must end in one of {', '.join(outputs)}; got {str(args.out)!r}")
+    if suffix == VTU_SUFFIX:  # the mesh of the pose a picture would show, not a drawing
+        render_pose = _vtu_writer(write_vtu)
     if args.time is not None and not (np.isfinite(args.time) and args.time >= 0):
         raise ConfigError(f"--time must be >= 0 s; got {args.time!r}")
     if not (np.isfinite(args.fps) and args.fps > 0):
@@ -108,3 +118,10 @@ def run(args: argparse.Namespace) -> int:
             render_pose(tripod, plant.snapshot(), angles, args.out, title=f"static, {label}")
     print(f"wrote {args.out}")
     return 0
+
+
+def _vtu_writer(write_vtu):
+    """A stand-in for ``render_pose`` that writes the pose's mesh (``.vtu``) instead of a picture."""
+    def write(tripod, x, u, out, title=None):
+        return write_vtu(out, tripod, x)
+    return write
