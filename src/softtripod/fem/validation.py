@@ -262,6 +262,18 @@ def clamp_motions_of(summary: PoseSummary,
     Each clamp turns by ``summary.clamp_angle_rad`` about its tangential axis and its box centre
     goes to ``summary.clamp_centre_mm`` (radius along the arm, height), e.g. SOFA's clamps from
     :data:`SOFA_DEFORMED`.
+
+    Parameters
+    ----------
+    summary : PoseSummary
+        The pose whose clamps to copy.
+    geometry : TripodGeometry, optional
+        The kit's dimensions (default ones).
+
+    Returns
+    -------
+    list of ClampMotion
+        One per arm (1-3).
     """
     g = TripodGeometry() if geometry is None else geometry
     out = []
@@ -333,6 +345,11 @@ def pose_with_clamp_motions(tripod, motions, increments: int = 20, model=None) -
 def read_gidmsh(path) -> tuple[np.ndarray, np.ndarray]:
     """Nodes (N, 3) and tetrahedra (M, 4, zero-based) of a GiD mesh file (SOFA's ``.gidmsh``).
 
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
     Raises
     ------
     ShapeError
@@ -354,6 +371,11 @@ def sofa_construction_pose(gid_nodes) -> np.ndarray:
 
     SOFA's loader turns the file 90 deg about x and lifts it 30 mm, ``(x, y, z) -> (x, 30 - z,
     y)`` (the plate's top face at y = 30 mm); :data:`SOFA_TO_ROBOT` then turns it into ours.
+
+    Parameters
+    ----------
+    gid_nodes : array_like, shape (N, 3)
+        The file's node coordinates, mm.
     """
     p = as_array(gid_nodes, "gid_nodes", "sofa_construction_pose", (None, 3))
     sofa = np.column_stack([p[:, 0], 30.0 - p[:, 2], p[:, 1]])
@@ -395,7 +417,15 @@ def sofa_deformed_from_files(vtu_path, gidmsh_path) -> tuple[np.ndarray, np.ndar
 
 
 def comparison_rows(ours: PoseSummary, sofa: PoseSummary = SOFA_DEFORMED) -> list[tuple[str, str, str]]:
-    """The comparison as (quantity, ours, SOFA's) rows of text, mm (angles in rad and deg)."""
+    """The comparison as (quantity, ours, SOFA's) rows of text, mm (angles in rad and deg).
+
+    Parameters
+    ----------
+    ours : PoseSummary
+        The package's pose.
+    sofa : PoseSummary
+        The pose to compare with (SOFA's file by default).
+    """
     def pair(v):
         return f"{v[0]:.1f} .. {v[1]:.1f}"
 
