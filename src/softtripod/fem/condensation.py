@@ -24,11 +24,13 @@ constant c = -(A_p P0 + B u0) is one more part of the lumped uncertainty d of (3
 :class:`Condensation` keeps it with the other by-products. Guyan reduction is exact for the statics
 and its natural frequencies bound the FEM's lowest ones from above (Rayleigh-Ritz).
 
-The default operating point is u0 = 12 deg on all arms (:data:`DEFAULT_OPERATING_POINT_RAD`), in
-the kit's working direction (:mod:`softtripod.model.frame`): P_y is about 15.7 mm there on the
-coarse mesh, inside the paper's heights (10..30 mm). The flat pose u0 = 0 is the end of the servo
-range, where the response is the most nonlinear (P_y falls 3.4 mm in the first 3 deg, 6 mm in the
-next 3).
+The default operating point is the kit's rest pose u0 = 0 (:data:`DEFAULT_OPERATING_POINT_RAD`,
+:mod:`softtripod.model.angles`), inside the servo range: P_y is 32.69 mm there on the coarse mesh
+(29.61 mm medium). There the static gains are dP_y/du_i = 7.6-7.7 mm/rad and dP_x/du_1 = -13.3
+mm/rad (raising an arm pushes P away from it), the condensed natural frequencies 52.1, 64.8 and
+64.9 Hz against 49.3, 54.1 and 54.2 Hz for the FEM's first modes, and with the default Rayleigh
+damping (0.01 s) the poles -72.3, -72.7, -326 +- 34j, -2283 and -2301 1/s (coarse; docs/fem.md
+gives the medium mesh's).
 
 Units: mm, kg, s, rad; A_v in 1/s, A_p in 1/s^2, B in mm/(s^2 rad).
 """
@@ -110,8 +112,8 @@ def condense_details(plant_or_tripod, u0=None) -> Condensation:
     plant_or_tripod : Tripod or FemTripodPlant
         The FEM tripod (a plant's own state is not touched: a fresh model is built).
     u0 : array_like, shape (3,), optional
-        Operating arm angles, rad (default :data:`DEFAULT_OPERATING_POINT_RAD`, 12 deg on all arms;
-        positive is the kit's working direction).
+        Operating arm angles, rad from the rest pose (default :data:`DEFAULT_OPERATING_POINT_RAD`,
+        the rest pose u0 = 0).
 
     Returns
     -------
@@ -181,7 +183,8 @@ def condense(plant_or_tripod, u0=None) -> NominalModel:
     plant_or_tripod : Tripod or FemTripodPlant
         The FEM tripod.
     u0 : array_like, shape (3,), optional
-        Operating arm angles, rad (default :data:`DEFAULT_OPERATING_POINT_RAD`, 12 deg on all arms).
+        Operating arm angles, rad from the rest pose (default :data:`DEFAULT_OPERATING_POINT_RAD`,
+        the rest pose u0 = 0).
 
     Returns
     -------

@@ -14,14 +14,14 @@ H_F F_d); :mod:`softtripod.simulation.fem_plant` says how it is solved in time.
 - **Top piece.** The printed part around the hole is modelled as a stiff material on its elements
   (``top_piece_young_kPa``, 100 x the silicone by default) rather than as a kinematic constraint:
   the FEM core's integrators take only Dirichlet constraints, a stiff region needs nothing more,
-  and it keeps the top piece's own mass and inertia in the dynamics. In a 15 deg step of one
-  servo at the working point (arm 1 from 12 to 27 deg in 30 ms) its nodes stay within 0.07 mm of
-  a rigid motion (0.009 mm at 1000 x, 0.39 mm at 10 x), and the static P differs by 0.09 mm
-  between 100 x and 1000 x (0.01 mm between 1000 x and 10 000 x). The sideways transient is more
-  sensitive: P_x at the end of the ramp differs by 0.66 mm between 100 x and 1000 x (0.44 mm
-  between 1000 x and 10 000 x) of a ~3 mm swing, at 10 ms steps. The real part (PLA, ~3 GPa) is
-  stiffer still, but 1000 x makes the integrator refactorise its Newton matrix twice as often
-  (25 against 12 times in those 40 steps).
+  and it keeps the top piece's own mass and inertia in the dynamics. In a 15 deg step of servo 1
+  from the rest pose (0 -> 15 deg in 30 ms, then held; 40 steps of 10 ms, coarse mesh) its nodes
+  stay within 0.058 mm of a rigid motion (0.0066 mm at 1000 x, 0.44 mm at 10 x); the static P
+  differs by 0.020 mm between 100 x and 1000 x (0.002 mm between 1000 x and 10 000 x), and P_x at
+  the end of the ramp, in a 3.9 mm sideways swing, by 0.11 mm (0.13 mm between 1000 x and
+  10 000 x). The real part (PLA, ~3 GPa) is stiffer still, but the stiffer the region the more
+  often the integrator refactorises its Newton matrix (10, 12 and 21 times in those 40 steps at
+  100, 1000 and 10 000 x).
 - **Markers.** Three points fixed to the top piece (:meth:`TripodGeometry.marker_reference`);
   their current positions follow the best rigid fit (Kabsch) of the top piece's nodes, and their
   centroid is P.
@@ -126,9 +126,10 @@ class Tripod:
     mass_kg : float
         Total mass of the plate, kg (0.032), spread uniformly by volume.
     law : str
-        "neo-hookean" (default: robust across the whole servo range) or "corotational" (SOFA's
-        law, whose elements at the clamp edge collapse near -85 deg, outwards, outside the kit's
-        range); same small-strain moduli.
+        "neo-hookean" (default: static poses across the whole servo range) or "corotational"
+        (SOFA's law: same small-strain moduli, but P_y 3.2 mm lower at rest on the coarse mesh,
+        and no equilibrium at the range's ends, e.g. all arms at -30.14 deg or at 71.6 deg and
+        beyond; docs/fem.md).
     top_piece_young_kPa : float
         Young's modulus of the printed top piece's elements, kPa (default 2.5e4 = 100 x silicone).
     rayleigh_mass : float

@@ -76,7 +76,7 @@ class FemPlantConfig:
         halved automatically.
     top_piece_young_kPa : float
         Young's modulus of the printed top piece's elements, kPa (2.5e4 = 100 x silicone: rigid
-        to 0.07 mm in a 15 deg servo step, see :mod:`softtripod.fem.tripod`).
+        to 0.06 mm in a 15 deg servo step, see :mod:`softtripod.fem.tripod`).
     """
 
     mesh: Literal["coarse", "medium", "fine"] = "coarse"
