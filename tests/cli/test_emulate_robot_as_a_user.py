@@ -89,7 +89,7 @@ def _run_kit_against(tmp_path, command_port, data_port):
     summary = json.loads(robot.stdout.strip().splitlines()[-1])
     assert summary == json.loads((tmp_path / "summary.json").read_text())
     assert summary["stop_reason"] == "duration" and summary["safe_pose_sent"]
-    assert summary["last_board_deg"] == [180.0, 180.0, 180.0]     # the flat pose, u = 0
+    assert summary["last_board_deg"] == [93.0, 93.0, 93.0]        # the rest pose, u = 0
     assert summary["driver_write_failures"] == 0
     assert summary["mocap"]["packets_rejected"] == 0 and summary["mocap"]["frames_rejected"] == 0
     log = read_robot_log(tmp_path / "log.csv")
