@@ -60,11 +60,11 @@ def test_read_vtu_rejects_other_meshes(tmp_path):
 
 @pytest.mark.slow
 def test_cli_writes_the_rest_pose_mesh(tripod, tmp_path):
-    """``softtripod render --angles-deg 0 0 0 --out pose.vtu``, as its --help documents it."""
+    """``softtripod render --out pose.vtu``, as its --help documents it (default: the rest pose)."""
     out = tmp_path / "pose.vtu"
     env = dict(os.environ, SOFTTRIPOD_CACHE=os.environ.get("SOFTTRIPOD_CACHE",
                                                            str(tmp_path / "cache")))
-    proc = subprocess.run(CLI + ["render", "--angles-deg", "0", "0", "0", "--out", str(out)],
+    proc = subprocess.run(CLI + ["render", "--out", str(out)],
                           capture_output=True, text=True, env=env, timeout=280)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == f"wrote {out}"

@@ -6,7 +6,7 @@ Examples::
     softtripod render --angles-deg 20 5 5 --out tripod.png            # static pose
     softtripod render --angles-deg 20 5 5 --time 0.1 --out t.png      # 0.1 s after a step
     softtripod render --log run/log.csv --out run.gif                 # replay a run's angles
-    softtripod render --angles-deg 0 0 0 --out pose.vtu              # the mesh, for ParaView
+    softtripod render --out pose.vtu                                  # the rest pose's mesh, for ParaView
 
 Angles u are in degrees from the kit's rest pose (arm horizontal, pointing outwards), positive when
 the arm tip turns up and P rises (``softtripod.model.angles``; range -30.14 to +84.28 deg).

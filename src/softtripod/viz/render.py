@@ -108,20 +108,21 @@ def draw_tripod(ax, tripod, x, u, title: str | None = None, limits_mm=None) -> N
     g = tripod.geometry
     arms = []
     for k in range(3):
-        R, c = g.arm_transform(k, float(u[k]))
-        tip = c + R @ (g.clamp_centre(k) - c)
-        arms.append([c[swap], tip[swap]])
+        R, c, axis_point = g.arm_transform(k, float(u[k]))
+        tip = axis_point + R @ (g.clamp_centre(k) - c)
+        arms.append([axis_point[swap], tip[swap]])
     ax.add_collection3d(Line3DCollection(arms, colors="k", linewidths=3.0))
-    servo = np.array([g.servo_axis_point(k) for k in range(3)])
+    servo = np.array([g.working_axis_point(k) for k in range(3)])
     ax.scatter(*servo[:, swap].T, color="k", s=30, depthshade=False)
     markers = tripod.markers(x)
     P = markers.mean(axis=0)
     ax.scatter(*markers[:, swap].T, color="red", s=18, depthshade=False)
     ax.scatter(*P[swap], color="black", marker="x", s=40, depthshade=False)
     if limits_mm is None:
-        r = g.servo_radius_mm + 20.0
-        # y from below the base, so that poses with the arms turned down stay in the box
-        limits_mm = ((-r, r), (-30.0, 50.0), (-r, r))
+        r = g.arm_tip_radius_mm + 15.0
+        # y from below the servo axes, so that poses with the arms turned down stay in the box,
+        # to above the highest pose (P_y about 72 mm)
+        limits_mm = ((-r, r), (-30.0, 80.0), (-r, r))
     ax.set_xlim(*limits_mm[0])
     # The display's depth axis shows the robot's z reversed, so that the picture is not mirrored
     # ((x, y, z) -> (x, -z, y) is a proper rotation).
