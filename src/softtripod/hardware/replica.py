@@ -2,8 +2,10 @@
 
 The controller needs ``u_applied``, the servo angle actually applied when the measurement was
 captured (NOTES.md erratum 8). A hobby servo reports nothing back, so the loop runs a model of the
-servos (:class:`softtripod.simulation.servo.ServoModel`: limits, rate, lag, whole degrees) fed the
-commands it wrote, each delayed by the command latency, and reads the model at the capture time
+servos (:class:`softtripod.simulation.servo.ServoModel` with
+:meth:`~softtripod.simulation.servo.ServoConfig.replica`'s settings: limits, rate and lag, without
+the whole-degree grid and dead band, whose rounding the estimate of d absorbs, NOTES.md item 9) fed
+the commands it wrote, each delayed by the command latency, and reads the model at the capture time
 of every frame. This is the same estimate a simulated loop makes, so the controller sees the same
 signals on the robot as in simulation.
 """

@@ -616,7 +616,7 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
     controller = build_controller(dict(config.controller), model, loop_cfg.rate_hz, path="controller")
     servo_cfg = from_dict(ServoConfig, dict(config.servo_model), "servo_model")
     mocap_cfg = from_dict(NatNetClientConfig, dict(config.mocap), "mocap")
-    replica = ServoReplica(ServoModel(servo_cfg), latency_s=loop_cfg.command_latency_s)
+    replica = ServoReplica(ServoModel(servo_cfg.replica()), latency_s=loop_cfg.command_latency_s)
     stop_event = stop_event or threading.Event()
     if loop_cfg.log_path:
         check_log_path(loop_cfg.log_path)  # before anything moves; creates nothing

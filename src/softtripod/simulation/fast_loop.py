@@ -16,7 +16,7 @@ development. ``tests/simulation/test_fast_loop.py`` checks that both paths agree
 Both forms of the law are supported: the paper's, and the input-aware one (the differentiator
 sees y - q with q'' = B u_applied integrated exactly, and the estimates are xi + q).
 Restrictions: the controller updates on every delivered frame (``control_rate_hz`` None) and
-``u_feedback`` is "replica" or "true" (equal in simulation). The diagnostics recorded are ``P_hat``, ``P_dot_hat``, ``P_ddot_hat`` and
+``u_feedback`` is "replica" (the servo without its grid and dead band, as the general runner's) or "true". The diagnostics recorded are ``P_hat``, ``P_dot_hat``, ``P_ddot_hat`` and
 ``d_hat``. The controller object itself is not stepped (reset it before using it elsewhere).
 
 Setup (about a third of a 10 s run at 1 kHz): the marker noise is drawn in one batch
@@ -98,7 +98,7 @@ def _law(xi, ref, ua, mats, gains, lim, state, dt, comp, include_input):
 @numba.njit(cache=True)
 def _loop(ints, n_stop, n_steps, dt, latency, cap_steps, dropped, markers, noise_mm, meas_offset,
           meas, x, plant_mats, plant_vec, pushes, masses, perturbed, n_sub,
-          servo_prm, angle, target, hist,
+          servo_prm, angle, target, hist, rep_prm, rep_angle, rep_target, rep_hist, use_replica,
           ref_vals, ref_idx, c_mats, c_gains, c_lim, c_state, c_comp, c_input, c_aware, c_q,
           buf, d_prm, d_scheme,
           command, t_ctrl, t_plant,
@@ -108,6 +108,10 @@ def _loop(ints, n_stop, n_steps, dt, latency, cap_steps, dropped, markers, noise
     size = buf.shape[0] // 2
     xi = np.empty((3, 3))
     servo_decay = _servo_decay(dt, servo_prm)
+    rep_decay = _servo_decay(dt, rep_prm)
+    # the angle the controller is fed: the replica's (runner.run_closed_loop, ServoConfig.replica)
+    # or, with u_feedback "true", the servo's own
+    fb_hist = rep_hist if use_replica else hist
     q_new = np.empty((3, 3))
     y = np.empty(3)
     y_free = np.empty(3)
@@ -145,7 +149,7 @@ def _loop(ints, n_stop, n_steps, dt, latency, cap_steps, dropped, markers, noise
                     y_free[i] = y[i]
                 if c_aware:
                     # input-aware form: q'' = B u_applied exactly over tau; differentiate y - q
-                    ua = hist[n_cap]
+                    ua = fb_hist[n_cap]
                     for i in range(3):
                         a = c_mats[2, i, 0] * ua[0] + c_mats[2, i, 1] * ua[1] + c_mats[2, i, 2] * ua[2]
                         q_new[0, i] = c_q[0, i] + tau * c_q[1, i] + 0.5 * tau * tau * a
@@ -158,7 +162,7 @@ def _loop(ints, n_stop, n_steps, dt, latency, cap_steps, dropped, markers, noise
                 for r in range(3):
                     for i in range(3):
                         xi[r, i] = buf[r, i] + (q_new[r, i] if c_aware else 0.0)
-                if _law(xi, ref_vals[ref_idx[0, kd]], hist[n_cap], c_mats, c_gains, c_lim, c_state, tau, c_comp,
+                if _law(xi, ref_vals[ref_idx[0, kd]], fb_hist[n_cap], c_mats, c_gains, c_lim, c_state, tau, c_comp,
                         c_input) != 0:
                     ints[_N] = n
                     return _CTRL_DIVERGED, kd
@@ -176,7 +180,7 @@ def _loop(ints, n_stop, n_steps, dt, latency, cap_steps, dropped, markers, noise
                     out_meas[row, i] = y[i]
                     out_cmd[row, i] = command[i]
                     out_app[row, i] = hist[n, i]
-                    out_fb[row, i] = hist[n_cap, i]
+                    out_fb[row, i] = fb_hist[n_cap, i]
                     for r in range(3):
                         out_ref[row, r, i] = ref_vals[ref_idx[1, kd], r, i]
                         out_diag[row, r, i] = xi[r, i]
@@ -190,6 +194,8 @@ def _loop(ints, n_stop, n_steps, dt, latency, cap_steps, dropped, markers, noise
             u_start[i] = angle[i]
         _quantise(command, servo_prm, target)
         _servo_advance(angle, target, dt, servo_prm, servo_decay)
+        _quantise(command, rep_prm, rep_target)
+        _servo_advance(rep_angle, rep_target, dt, rep_prm, rep_decay)
         # the plant's own clock, accumulated as NominalPlant.step does (perturbations switch on it);
         # the call-free RK4 when there are no perturbations halves the loop's time
         if perturbed:
@@ -204,6 +210,7 @@ def _loop(ints, n_stop, n_steps, dt, latency, cap_steps, dropped, markers, noise
                 return _PLANT_DIVERGED, 0
         for i in range(3):
             hist[n + 1, i] = angle[i]
+            rep_hist[n + 1, i] = rep_angle[i]
         n += 1
     ints[_N] = n
     return _PAUSED, 0
@@ -392,6 +399,14 @@ def run_closed_loop_fast(plant: NominalPlant, controller, reference: Reference, 
     ref_vals, ref_idx = _references(reference, cap_steps, L, dt)
     hist = scratch.array("hist", (n_steps + 1, 3))
     hist[0] = angle
+    replica = ServoModel(servo_model.config.replica())
+    rep_angle = replica.reset(u0)
+    rep_target = rep_angle.copy()
+    rep_prm = replica.config.params()
+    rep_hist = scratch.array("rep_hist", (n_steps + 1, 3))
+    rep_hist[0] = rep_angle
+    use_replica = u_feedback == "replica"
+    fb_hist = rep_hist if use_replica else hist
     command = angle.copy()
     out = {"t": np.empty(n_frames), "t_capture": np.empty(n_frames),
            "P_true": np.empty((n_frames, 3)), "P_meas": np.empty((n_frames, 3)),
@@ -411,7 +426,8 @@ def run_closed_loop_fast(plant: NominalPlant, controller, reference: Reference, 
         while True:
             code, k = _loop(ints, n_stop, n_steps, dt, L, cap_steps, dropped, markers, noise_mm,
                             meas_offset, meas, x, plant_mats, plant_vec, pushes, masses, perturbed, n_sub,
-                            servo_prm, angle, target, hist, ref_vals, ref_idx, *c_arrays, command,
+                            servo_prm, angle, target, hist, rep_prm, rep_angle, rep_target,
+                            rep_hist, use_replica, ref_vals, ref_idx, *c_arrays, command,
                             t_ctrl, t_plant, out["t"], out["t_capture"], out["P_true"],
                             out["P_meas"], out["reference"], out["u_cmd"], out["u_applied"],
                             out["u_feedback"], diag)
@@ -421,7 +437,7 @@ def run_closed_loop_fast(plant: NominalPlant, controller, reference: Reference, 
                 y0 = meas[k].copy()
                 diff = controller.differentiator
                 diff.reset(y0, n_cap * dt)
-                c_arrays = (*_law_inputs(controller, y0, hist[n_cap]), diff._buf, diff._prm,
+                c_arrays = (*_law_inputs(controller, y0, fb_hist[n_cap]), diff._buf, diff._prm,
                             int(diff._code))
                 t_ctrl[0] = n_cap * dt
                 row = 0
@@ -429,7 +445,7 @@ def run_closed_loop_fast(plant: NominalPlant, controller, reference: Reference, 
                 out["P_true"][row], out["P_meas"][row] = x[:3], y0
                 out["reference"][row] = ref_vals[ref_idx[1, k]]
                 out["u_cmd"][row], out["u_applied"][row] = command, hist[n]
-                out["u_feedback"][row] = hist[n_cap]
+                out["u_feedback"][row] = fb_hist[n_cap]
                 ints[_ROW] = 1
                 ints[_N] = -n - 1
                 continue

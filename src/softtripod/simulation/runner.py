@@ -14,9 +14,11 @@ update, then servo and plant advance to the next step.
 What the controller is told about the input (NOTES.md erratum 8): ``u_applied`` must be the servo
 angle when the frame was captured. A real loop cannot measure it, but it can run a replica of the
 servo model fed the same commands and read it ``latency_s`` before the frame's arrival; that is the
-default here (``u_feedback="replica"``). Because the simulated servo is deterministic the replica
-equals the true servo; ``"true"`` reads the simulated servo itself at the capture step (for
-diagnosis), and ``"command"`` passes the latest command instead (the mistake NOTES.md warns about).
+default here (``u_feedback="replica"``). The replica has the servo's range, rate limit and lag but
+not its whole-degree grid and dead band (:meth:`ServoConfig.replica`): the law keeps its own
+unrounded increments and the rounding becomes one more part of d (NOTES.md item 9). ``"true"``
+reads the simulated servo itself, grid included, at the capture step (for diagnosis), and
+``"command"`` passes the latest command instead (the mistake NOTES.md warns about).
 """
 
 from __future__ import annotations
@@ -360,7 +362,7 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, 
                         dt_s)
     dt, n_steps, L = timing.dt_s, timing.n_steps, timing.latency_steps
     u_now = servo.reset(u0)
-    replica = ServoModel(servo.config)
+    replica = ServoModel(servo.config.replica())
     replica.reset(u0)
     plant.reset(u_now)
     command = u_now.copy()

@@ -111,6 +111,20 @@ class ServoConfig:
         _quantise_into(np.array(self.range_rad), self.params(), out, 2)
         return float(out[0]), float(out[1])
 
+    def replica(self) -> "ServoConfig":
+        """The servo as the controller's estimate of the applied angle sees it: the same range,
+        rate limit and lag, no grid and no dead band.
+
+        The estimator (9) subtracts B u_applied; fed the whole-degree angle the servo holds,
+        the law (10) becomes an increment on that angle that is lost whenever it is smaller than
+        one grid step (with SOFA's floor, always downwards), so P sticks up to a few tenths of a
+        millimetre to a millimetre off its target. Fed the unrounded command's lagged angle, the
+        law keeps its own increments and the rounding is one more part of d (NOTES.md item 9):
+        holding the rest pose on the FEM tripod, 0.96 mm of steady-state error with the grid
+        against 0.11 mm without (docs/control.md).
+        """
+        return dataclasses.replace(self, resolution_rad=0.0, dead_band_rad=0.0)
+
     def params(self) -> np.ndarray:
         """Kernel bundle, shape (8,): (lo, hi, resolution in servo degrees, rate, tau, dead band,
         REST_SERVO_DEG, floor tolerance in degrees) (rad, deg, rad/s, s)."""
