@@ -11,7 +11,7 @@ from softtripod.model import frame
 
 def test_motor_one_on_x_axis_and_motors_120_degrees_apart():
     pos = frame.motor_positions()
-    assert np.allclose(pos[0], [60.0, -1.35, 0.0])
+    assert np.allclose(pos[0], [25.0, -1.35, 0.0])     # the assembled kit
     horizontal = pos[:, [0, 2]]
     for i in range(3):
         a, b = horizontal[i], horizontal[(i + 1) % 3]
@@ -26,7 +26,7 @@ def test_zone_direction_points_at_its_motor():
         d = frame.zone_direction(zone)
         m = frame.motor_positions()[zone - 1]
         assert np.linalg.norm(d) == pytest.approx(1.0)
-        assert d @ np.array([m[0], 0, m[2]]) == pytest.approx(60.0)
+        assert d @ np.array([m[0], 0, m[2]]) == pytest.approx(25.0)
     with pytest.raises(ValueError, match="zone"):
         frame.zone_direction(4)
 

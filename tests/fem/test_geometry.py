@@ -6,14 +6,18 @@ import numpy as np
 import pytest
 
 from softtripod.fem.geometry import TripodGeometry, rotation_about_axis
-from softtripod.model.frame import motor_positions
+from softtripod.model.frame import CONSTRUCTION_SERVO_RADIUS_MM, motor_positions
 
 
 def test_defaults_are_the_kit_dimensions():
     g = TripodGeometry()
     assert g.thickness_mm == 5.0 and g.top_y_mm == 30.0 and g.hole_radius_mm == 5.0
     assert g.bottom_y_mm == 25.0
-    np.testing.assert_allclose([g.servo_axis_point(k) for k in range(3)], motor_positions(),
+    np.testing.assert_allclose([g.servo_axis_point(k) for k in range(3)],
+                               motor_positions(CONSTRUCTION_SERVO_RADIUS_MM),
+                               atol=1e-12)
+    # assembled: 35 mm further in, where the frame puts the kit's servos
+    np.testing.assert_allclose([g.working_axis_point(k) for k in range(3)], motor_positions(),
                                atol=1e-12)
     # The clamp box starts 15 mm inside the servo radius, inside the 55 mm arm.
     assert g.clamp_inner_radius_mm == pytest.approx(45.0)

@@ -21,7 +21,7 @@ from softtripod.fem.validation import (SOFA_DEFORMED, SOFA_SERVO_OF_MOTOR, SOFA_
                                        pose_with_clamp_motions, sofa_deformed_from_files,
                                        summarize_pose)
 from softtripod.model.angles import SOFA_REST_RAD
-from softtripod.model.frame import motor_positions
+from softtripod.model.frame import CONSTRUCTION_SERVO_RADIUS_MM, motor_positions
 
 SOFA_DIR = "examples/tutorials/Tripod/details/data/mesh"
 
@@ -47,7 +47,8 @@ def test_frame_map_puts_sofa_servos_on_the_motors():
     sofa = np.array([[60 * math.sin(math.radians(120 * i + 180)), -1.35,
                       60 * math.cos(math.radians(120 * i + 180))] for i in range(3)])
     mapped = sofa @ SOFA_TO_ROBOT.T
-    np.testing.assert_allclose(mapped[list(SOFA_SERVO_OF_MOTOR)], motor_positions(), atol=1e-12)
+    np.testing.assert_allclose(mapped[list(SOFA_SERVO_OF_MOTOR)],
+                               motor_positions(CONSTRUCTION_SERVO_RADIUS_MM), atol=1e-12)
     assert np.linalg.det(SOFA_TO_ROBOT) == pytest.approx(1.0)  # a rotation, not a mirror
     # SOFA's servo x axis (its rotation axis: Euler y-rotation of 120 i deg) is our tangential axis
     g = TripodGeometry()

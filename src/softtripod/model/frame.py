@@ -17,11 +17,15 @@ import math
 
 import numpy as np
 
-__all__ = ["MOTOR_AZIMUTHS_RAD", "SERVO_RADIUS_MM", "SERVO_HEIGHT_MM", "GRAVITY_MM_S2",
-           "motor_positions", "zone_direction"]
+__all__ = ["MOTOR_AZIMUTHS_RAD", "SERVO_RADIUS_MM", "CONSTRUCTION_SERVO_RADIUS_MM",
+           "SERVO_HEIGHT_MM", "GRAVITY_MM_S2", "motor_positions", "zone_direction"]
 
 MOTOR_AZIMUTHS_RAD = (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
-SERVO_RADIUS_MM = 60.0
+#: Radius of the servo axes of the assembled kit, mm (SOFA's construction radius, 60 mm, less the
+#: 35 mm the servos move in; :mod:`softtripod.fem.geometry`).
+SERVO_RADIUS_MM = 25.0
+#: Radius of the servo axes in SOFA's construction pose, where the FEM mesh is drawn, mm.
+CONSTRUCTION_SERVO_RADIUS_MM = 60.0
 SERVO_HEIGHT_MM = -1.35
 #: Gravity, mm/s^2, along -y.
 GRAVITY_MM_S2 = np.array([0.0, -9810.0, 0.0])
