@@ -36,7 +36,7 @@ def emulator():
 def probe():
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
-    sock.settimeout(1.0)
+    sock.settimeout(5.0)   # a bound on a reply under load, not a latency requirement
     yield sock
     sock.close()
 

@@ -61,11 +61,11 @@ class FemPlantConfig:
         Rayleigh mass-proportional damping coefficient, 1/s (0).
     law : str
         "neo-hookean" (default) or "corotational" (SOFA's law), with the same small-strain
-        moduli. In the working direction both run 0..120 deg; their static P differs by 0.5-0.7 mm
-        up to 90 deg (2.6 % of the 19 mm drop at 12 deg) and 2.1 mm at 120 deg. Outwards
-        (outside the kit's range) the corotational law lets the elements at the clamp edge
-        collapse to zero volume near -85 deg, where the plate is stretched by ~130 %, while the
-        Neo-Hookean law's volumetric term keeps them open.
+        moduli. The assembled kit stretches its legs far beyond small strains: at the rest pose
+        the corotational law puts P 3.2 mm lower than the Neo-Hookean one (coarse; 1.6 mm on the
+        medium mesh), and it finds no equilibrium at parts of the kit's range (all arms at the
+        lower limit, or above about 72 deg), where the Neo-Hookean law's volumetric term keeps
+        every element open.
     integrator : str
         "implicit-euler" (as SOFA; first order, numerically dissipative) or "newmark"
         (average acceleration: second order, energy-conserving when undamped).
