@@ -34,7 +34,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """
     parser = subparsers.add_parser("emulate", help="run a virtual robot: servo board and motion capture",
                                    description=__doc__.split("\n\n")[0])
-    parser.add_argument("--plant", choices=("nominal", "fem"), default="nominal",
+    parser.add_argument("--plant", choices=("nominal", "fem", "reduced"), default="nominal",
                         help="simulated robot (default nominal: a damped 3 Hz tripod-like model)")
     parser.add_argument("--protocol", choices=("kit", "megapi"), default="kit",
                         help="servo-board protocol (default kit)")

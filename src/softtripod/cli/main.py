@@ -50,6 +50,7 @@ COMMANDS = {
     "render": ("softtripod.cli.render", "draw the FEM tripod (PNG) or animate a run (GIF)"),
     "emulate": ("softtripod.cli.emulate", "run a virtual robot: servo board and motion capture"),
     "robot": ("softtripod.cli.robot", "run a controller on a real (or emulated) robot"),
+    "reduce": ("softtripod.cli.reduce", "build the reduced-order FEM tripod and its validation report"),
 }
 
 

@@ -34,6 +34,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--only", nargs="+", choices=EXPERIMENTS, metavar="EXPERIMENT",
                         help=f"run only these experiments ({', '.join(EXPERIMENTS)})")
     parser.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
+    parser.add_argument("--plant", choices=("fem", "reduced"), default=None,
+                        help="plant kind of every experiment (default: each scenario's)")
     parser.add_argument("--force", action="store_true",
                         help="run even when a scenario's estimate exceeds the limits (1e7 time "
                              "steps, 2 GiB of memory; docs/simulation.md)")
@@ -59,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--jobs must be >= 1; got {args.jobs}")
     check_output_dir(args.out)
     rep = reproduce(args.out, quick=args.quick, manifest_path=args.manifest, jobs=args.jobs,
-                    show_progress=not args.no_progress, experiments=args.only, force=args.force)
+                    show_progress=not args.no_progress, experiments=args.only, force=args.force,
+                    plant_kind=args.plant)
     for result in evaluate_claims(rep.metrics):
         verdict = "not run" if result.holds is None else ("holds" if result.holds else "does not hold")
         print(f"{result.claim.key:>18}: {fmt(result.measured):>8} (bound {fmt(result.claim.bound)}) {verdict}")

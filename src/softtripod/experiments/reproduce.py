@@ -446,8 +446,21 @@ def check_resources(manifest: Manifest, experiments, quick: bool, hint: str = ""
               scenario_table(manifest, exp, None, None, quick))
 
 
+def _with_plant_kind(manifest: Manifest, kind: str) -> Manifest:
+    """The manifest with ``kind`` merged into both modes' [plant] overrides."""
+    if kind not in ("fem", "reduced"):
+        raise ConfigError(f"The plant kind must be 'fem' or 'reduced'; got {kind!r}")
+    modes = {name: dataclasses.replace(getattr(manifest, name),
+                                       plant={**getattr(manifest, name).plant, "kind": kind})
+             for name in ("full", "quick")}
+    out = dataclasses.replace(manifest, **modes)
+    out.base_dir = manifest.base_dir
+    return out
+
+
 def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs: int = 2,
-              show_progress: bool = True, experiments=None, force: bool = False) -> Reproduction:
+              show_progress: bool = True, experiments=None, force: bool = False,
+              plant_kind: str | None = None) -> Reproduction:
     """Run the whole reproduction and write ``metrics.json``, the logs, the figures and the report.
 
     Parameters
@@ -466,6 +479,8 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         Run only these experiments (default: all seven).
     force : bool
         Run even when a run's estimate exceeds the limits (:func:`check_resources`).
+    plant_kind : {"fem", "reduced"}, optional
+        Replace the [plant] kind of every scenario (identification included).
 
     Returns
     -------
@@ -484,6 +499,8 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         raise ValueError(f"The 'experiments' parameter of reproduce must name experiments of "
                          f"{', '.join(EXPERIMENTS)}; got {bad[0]!r}")
     manifest = load_manifest(manifest_path)
+    if plant_kind is not None:
+        manifest = _with_plant_kind(manifest, plant_kind)
     if not force:
         check_resources(manifest, chosen, quick, hint="; --force runs it anyway")
     out_dir = Path(out_dir).resolve()

@@ -416,8 +416,15 @@ class Scenario:
                 raise ConfigError("'uncertainty' applies only to plant.kind = \"nominal\"")
             from ..simulation.fem_plant import build_fem_plant
             return build_fem_plant(self.plant, disturbances, path="plant")
+        if kind == "reduced":
+            if self.uncertainty is not None:
+                raise ConfigError("'uncertainty' applies only to plant.kind = \"nominal\"")
+            from ..simulation.reduced_plant import build_reduced_plant
+            return build_reduced_plant(self.plant, disturbances, path="plant",
+                                       base_dir=self.base_dir)
         if kind != "nominal":
-            raise ConfigError(f"'plant.kind' must be one of 'nominal', 'fem'; got {kind!r}")
+            raise ConfigError(f"'plant.kind' must be one of 'nominal', 'fem', 'reduced'; "
+                              f"got {kind!r}")
         cfg = from_dict(NominalPlantConfig, self.plant, "plant")
         if cfg.model is None:
             base = self.nominal_model() if model is None else model
@@ -433,7 +440,7 @@ class Scenario:
         self.sensor_config()
         self.disturbances()
         self.build_controller(model)
-        if self.plant.get("kind") != "fem":
+        if self.plant.get("kind") not in ("fem", "reduced"):
             plant = self.build_plant(model)
             try:
                 plant.equilibrium(self.run.u0_rad)

@@ -38,7 +38,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 import os
 from pathlib import Path
 
@@ -74,9 +73,9 @@ class ReductionSettings:
         Keep every n-th control step of the training runs as a POD snapshot.
     """
 
-    energy_tolerance: float = 1e-6
+    energy_tolerance: float = 1e-5
     max_modes: int = 40
-    ecsw_tolerance: float = 2e-3
+    ecsw_tolerance: float = 1e-2
     ecsw_snapshots: int = 240
     snapshot_every: int = 2
 
@@ -493,6 +492,7 @@ class ReducedTripodModel:
         """Write the model to ``path`` (.npz; the tripod's parameters in its metadata)."""
         path = Path(path)
         meta = {"format": REDUCTION_FORMAT, "tripod": tripod_key(self.tripod), "info": self.info}
+        path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
         np.savez(tmp, V=self.V, xbar=self.xbar, elements=self.elements, weights=self.weights,
                  q_rest=self.q_rest, meta=np.array(json.dumps(meta)))
@@ -539,9 +539,3 @@ def tripod_key(tripod: Tripod) -> str:
                           "damping": [tripod.rayleigh_mass, tripod.rayleigh_stiffness],
                           "format": REDUCTION_FORMAT}, sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:20]
-
-
-def _check_finite(value: float, name: str) -> float:
-    if not math.isfinite(value):
-        raise ConfigError(f"{name} must be finite; got {value!r}")
-    return value

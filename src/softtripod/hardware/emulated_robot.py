@@ -32,10 +32,11 @@ def build_emulated_plant(kind: str = "nominal", mismatch: bool = True):
 
     Parameters
     ----------
-    kind : {"nominal", "fem"}
+    kind : {"nominal", "fem", "reduced"}
         "nominal": :func:`softtripod.simulation.nominal_plant.synthetic_model` (a damped 3 Hz
         tripod-like model) resting at :data:`EMULATED_REST_POSITION_MM`; "fem": the FEM tripod
-        (coarse mesh), slower than real time on a small machine.
+        (coarse mesh), slower than real time on a small machine; "reduced": its reduced-order
+        model (:mod:`softtripod.simulation.reduced_plant`, built and cached on first use).
     mismatch : bool
         Nominal only: make the plant depart from the synthetic model (damping x1.2, input gains
         x(0.9, 1.1, 1.0)), as a real robot departs from its nominal model.
@@ -57,7 +58,12 @@ def build_emulated_plant(kind: str = "nominal", mismatch: bool = True):
 
         plant = build_fem_plant({}, ())
         return plant, plant.config.internal_dt_s if plant.config is not None else 0.005
-    raise ValueError(f"The 'kind' parameter of build_emulated_plant must be 'nominal' or 'fem'; "
+    if kind == "reduced":
+        from ..simulation.reduced_plant import build_reduced_plant
+
+        plant = build_reduced_plant({}, ())
+        return plant, plant.config.internal_dt_s
+    raise ValueError(f"The 'kind' parameter of build_emulated_plant must be 'nominal', 'fem' or 'reduced'; "
                      f"got {kind!r}")
 
 

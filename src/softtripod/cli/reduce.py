@@ -1,0 +1,124 @@
+"""``softtripod reduce --mesh medium --out MODEL.npz``: build the reduced-order FEM tripod.
+
+Runs the full FEM on the training inputs (snapshots cached beside the meshes), computes the POD
+basis and the ECSW elements, writes MODEL.npz (usable as ``[plant] kind = "reduced"``,
+``model = "MODEL.npz"``) and, unless ``--no-report``, a validation report beside it
+(``MODEL-report/report.md`` with figures): P(t) of the reduced model against the full one on
+held-out inputs and on every paper experiment in closed loop, and the error against basis size
+and number of sampled elements.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``reduce`` on the ``subparsers`` of the top-level parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The top-level parser's subcommand registry.
+    """
+    from ..experiments.manifest import EXPERIMENTS
+    from ..fem.reduction import ReductionSettings
+
+    defaults = ReductionSettings()
+    parser = subparsers.add_parser(
+        "reduce", help="build the reduced-order FEM tripod and its validation report",
+        description=__doc__.split("\n\n")[0])
+    parser.add_argument("--mesh", choices=("coarse", "medium", "fine"), default="coarse",
+                        help="mesh level of the full model (default coarse)")
+    parser.add_argument("--out", required=True, type=Path, metavar="MODEL.npz",
+                        help="reduced model file to write")
+    parser.add_argument("--energy-tolerance", type=float, default=defaults.energy_tolerance,
+                        help=f"POD energy criterion (default {defaults.energy_tolerance:g})")
+    parser.add_argument("--ecsw-tolerance", type=float, default=defaults.ecsw_tolerance,
+                        help=f"ECSW relative fit residual (default {defaults.ecsw_tolerance:g})")
+    parser.add_argument("--no-report", action="store_true", help="skip the validation runs")
+    parser.add_argument("--no-sweep", action="store_true",
+                        help="skip the basis-size and sampled-element sweep of the report")
+    parser.add_argument("--experiments", nargs="+", choices=EXPERIMENTS, metavar="EXPERIMENT",
+                        help="paper experiments of the report (default all)")
+    parser.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
+    parser.set_defaults(func=run)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build, save and (optionally) validate the reduced model; returns 0.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments of :func:`add_parser`.
+    """
+    import time
+
+    from tqdm import tqdm
+
+    from .._io import check_output_file
+    from ..experiments.manifest import EXPERIMENTS
+    from ..fem.reduction import ReducedTripodModel, ReductionSettings
+    from ..simulation.fem_plant import FemPlantConfig
+    from ..simulation.reduced_plant import _tripod_of, collect_snapshots, training_runs
+
+    out = check_output_file(args.out, create_parent=True)
+    settings = ReductionSettings(energy_tolerance=args.energy_tolerance,
+                                 ecsw_tolerance=args.ecsw_tolerance)
+    config = FemPlantConfig(mesh=args.mesh)
+    tripod = _tripod_of(config)
+    runs = training_runs(tripod.geometry)
+    experiments = list(EXPERIMENTS if args.experiments is None else args.experiments)
+    total = sum(r.duration_s for r in runs)
+    bar = tqdm(total=round(total, 1), desc="snapshots", unit="s sim", disable=args.no_progress,
+               dynamic_ncols=True)
+    tic = time.perf_counter()
+
+    def snapshot_done(name: str, duration: float) -> None:
+        bar.set_postfix_str(name)
+        bar.update(round(duration, 1))
+
+    snaps = collect_snapshots(config, settings.snapshot_every, snapshot_done)
+    bar.update(bar.total - bar.n)
+    bar.close()
+    snapshot_s = time.perf_counter() - tic
+    tic = time.perf_counter()
+    model = ReducedTripodModel.train(tripod, snaps["x"], snaps["u"], settings)
+    train_s = time.perf_counter() - tic
+    model.info.update({"snapshot_s": float(snaps["wall_s"].sum()), "snapshot_wall_s": snapshot_s,
+                       "snapshots_cached": bool(snaps["cached"]), "train_s": train_s,
+                       "snapshot_runs": list(snaps["names"])})
+    model.save(out)
+    print(f"reduced model: {out} (r = {model.r} modes, {model.n_sampled} of "
+          f"{tripod.mesh.n_tets} elements; snapshots {snapshot_s:.0f} s"
+          f"{' (cached)' if snaps['cached'] else ''}, training {train_s:.0f} s)")
+    if args.no_report:
+        return 0
+    from ..experiments.reduction_report import validate_reduced_model
+
+    report_dir = out.with_name(f"{out.stem}-report")
+    steps = 3 + 2 * len(experiments) + (0 if args.no_sweep else 1)
+    bar = tqdm(total=steps, desc="validation", unit="run", disable=args.no_progress,
+               dynamic_ncols=True)
+    state = {"last": None}
+
+    def told(what: str) -> None:
+        if state["last"] is not None:
+            bar.update(1)
+        state["last"] = what
+        bar.set_postfix_str(what)
+
+    tic = time.perf_counter()
+    rep = validate_reduced_model(model, out, config, report_dir, experiments,
+                                 sweep=not args.no_sweep, progress=told)
+    bar.update(bar.total - bar.n)
+    bar.close()
+    worst = max([row["rms_pct"] for row in rep["holdout"] + rep["experiments"]], default=0.0)
+    print(f"report: {report_dir / 'report.md'} ({time.perf_counter() - tic:.0f} s; worst RMS "
+          f"error {worst:.2f} % of a run's range)")
+    return 0

@@ -1,0 +1,159 @@
+"""Reduced-order tripod (coarse mesh): kernels, static poses at the training points, energy, plant."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from softtripod.errors import DataFileError
+from softtripod.fem.reduction import ReducedTripodModel, ReductionSettings, ecsw_weights, pod_basis
+from softtripod.fem.tripod import Tripod
+from softtripod.simulation.disturbances import AddedMass, Push
+from softtripod.simulation.fem_plant import FemPlantConfig, FemTripodPlant
+from softtripod.simulation.reduced_plant import (ReducedPlantConfig, ReducedTripodPlant,
+                                                 TrainingRun, run_inputs)
+
+#: Training poses (rad): rest, equal arms up and down, one arm at a time, a mixed pose.
+POSES = np.radians([[0, 0, 0], [10, 10, 10], [25, 25, 25], [-15, -15, -15], [20, 0, 0],
+                    [0, 20, 0], [0, 0, 20], [5, 25, -10]])
+
+
+@pytest.fixture(scope="module")
+def trained():
+    """A small reduced model: static poses at POSES plus 1 s of a swing of the arms."""
+    tripod = Tripod(level="coarse")
+    xs = [tripod.static_pose(u) for u in POSES]
+    us = list(POSES)
+    run = TrainingRun("swing", 1.0, lambda t: np.radians(10.0 + 8.0 * np.sin(
+        2 * np.pi * 2.0 * t + np.arange(3) * 2.1)))
+    rec = run_inputs(FemTripodPlant(FemPlantConfig(), tripod=tripod), run, 0.01, 2, True)
+    xs = np.concatenate([np.asarray(xs), rec["x"]])
+    us = np.concatenate([np.asarray(us), rec["u"]])
+    settings = ReductionSettings(energy_tolerance=1e-7, ecsw_tolerance=3e-3)
+    return tripod, ReducedTripodModel.train(tripod, xs, us, settings), xs
+
+
+def test_pod_energy_criterion_and_orthonormal_basis(rng):
+    snaps = rng.normal(size=(30, 5)) @ np.diag([10.0, 3.0, 1.0, 0.01, 0.001]) @ rng.normal(size=(5, 40))
+    V, s = pod_basis(snaps, 1e-4, 10)
+    assert V.shape == (30, 3)  # the last two directions hold < 1e-4 of the energy
+    np.testing.assert_allclose(V.T @ V, np.eye(3), atol=1e-12)
+
+
+def test_ecsw_weights_fit_to_the_tolerance(rng):
+    G = rng.uniform(0.0, 1.0, size=(60, 200))
+    b = G.sum(axis=1)
+    idx, w, rel = ecsw_weights(G, b, 1e-3)
+    assert rel <= 1e-3 and np.all(w > 0) and idx.size < 200
+    assert np.linalg.norm(G[:, idx] @ w - b) <= 1e-3 * np.linalg.norm(b)
+
+
+def test_unsampled_reduction_equals_the_projected_full_force(trained):
+    """All elements with weight 1: the kernel's force and tangent are V^T f_int and V^T K V."""
+    tripod, rom, _ = trained
+    n = tripod.mesh.n_tets
+    full = ReducedTripodModel(tripod, rom.V, rom.xbar, np.arange(n), np.ones(n), rom.q_rest)
+    u = np.radians([12.0, 3.0, -4.0])
+    q = rom.q_rest + 0.3 * rom.V.reshape(-1, rom.r)[:, :].T @ np.ones(rom.V.size // rom.r) / 50
+    x = full.full_positions(q, u)
+    Vf = rom.V.reshape(-1, rom.r)
+    expected = Vf.T @ tripod.build_model().internal_force(x)[full.free_nodes].reshape(-1)
+    got, _ = full.forces(q, u)
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    # tangent against central differences of the reduced force
+    K = full.tangent(q, u)
+    h = 1e-5
+    fd = np.column_stack([(full.forces(q + h * e, u)[0] - full.forces(q - h * e, u)[0]) / (2 * h)
+                          for e in np.eye(rom.r)])
+    np.testing.assert_allclose(K, 0.5 * (fd + fd.T), rtol=0, atol=1e-6 * np.abs(K).max())
+
+
+def test_static_poses_at_the_training_points_within_one_percent_of_the_range(trained):
+    tripod, rom, xs = trained
+    P_full = np.array([tripod.top_point(x) for x in xs[:len(POSES)]])
+    span = float(np.max(P_full.max(axis=0) - P_full.min(axis=0)))
+    for u, P in zip(POSES, P_full):
+        q = rom.static_pose(u)
+        P_red = tripod.top_point(rom.full_positions(q, u))
+        assert np.linalg.norm(P_red - P) <= 0.01 * span, (np.degrees(u), P_red, P)
+
+
+def test_energy_does_not_grow_in_free_vibration(trained):
+    """Undamped, clamps held: kinetic + weighted strain - gravity work never increases."""
+    tripod, rom, _ = trained
+    undamped = Tripod(level="coarse", rayleigh_stiffness=0.0)
+    model = ReducedTripodModel(undamped, rom.V, rom.xbar, rom.elements, rom.weights, rom.q_rest)
+    plant = ReducedTripodPlant(ReducedPlantConfig(damping=0.0), model=model)
+    plant.reset(np.zeros(3))
+    # Released from the reduced static pose of another angle: the arms snap back to rest.
+    plant._q = model.static_pose(np.radians([8.0, 0.0, 0.0]))
+    plant._x_old = model.local_positions(plant._q, np.zeros(3))
+
+    def total():
+        kinetic, elastic = plant.energy()
+        return kinetic + elastic - float(model.gravity_r @ plant._q)
+
+    energies = [total()]
+    for _ in range(80):
+        plant.step(np.zeros(3), 0.005)
+        energies.append(total())
+    e = np.asarray(energies)
+    assert np.all(np.diff(e) <= 1e-9 * abs(e[0]) + 1e-6)
+    assert e[-1] < e[0]  # implicit Euler dissipates
+
+
+def test_plant_follows_the_full_model_and_its_perturbations(trained):
+    tripod, rom, _ = trained
+    run = TrainingRun("swing", 0.5, lambda t: np.radians(10.0 + 8.0 * np.sin(
+        2 * np.pi * 2.0 * t + np.arange(3) * 2.1)))
+    full = run_inputs(FemTripodPlant(FemPlantConfig(), tripod=tripod), run)
+    red = run_inputs(ReducedTripodPlant(ReducedPlantConfig(), model=rom), run)
+    span = np.max(full["P"].max(axis=0) - full["P"].min(axis=0))
+    assert np.max(np.linalg.norm(red["P"] - full["P"], axis=1)) < 0.05 * span
+    # A push lowers P while it acts and P comes back; a mass lowers it and stays.
+    push = Push(0.05, 0.1, (-500.0, -1000.0, 0.0), 1, 0.8, 0.02)
+    plant = ReducedTripodPlant(ReducedPlantConfig(), (push, AddedMass(0.02, 2, 0.5, 0.3)),
+                               model=rom)
+    P0 = plant.reset()
+    ys = [plant.step(np.zeros(3), 0.01)[1] for _ in range(50)]
+    assert min(ys[5:14]) < P0[1] - 0.02
+    assert abs(ys[28] - P0[1]) < 0.02 and ys[-1] < P0[1] - 0.005
+    assert np.allclose(plant.markers().mean(axis=0), plant.position)
+
+
+def test_save_and_load_round_trip_and_refuse_another_tripod(trained, tmp_path):
+    tripod, rom, _ = trained
+    path = tmp_path / "rom.npz"
+    rom.save(path)
+    back = ReducedTripodModel.load(path, tripod)
+    np.testing.assert_array_equal(back.V, rom.V)
+    np.testing.assert_array_equal(back.weights, rom.weights)
+    with pytest.raises(DataFileError):
+        ReducedTripodModel.load(path, Tripod(level="coarse", young_kPa=300.0))
+    assert dataclasses.replace(ReducedPlantConfig(), model=str(path)).fem_config().mesh == "coarse"
+
+
+def test_a_reduced_run_through_simulate_writes_the_full_runs_columns(trained, tmp_path):
+    import shutil
+    from pathlib import Path
+
+    from softtripod.cli.main import main
+
+    tripod, rom, _ = trained
+    paper = Path(__file__).resolve().parents[2] / "scenarios" / "paper"
+    shutil.copy(paper / "model_identified.toml", tmp_path / "model_identified.toml")
+    rom.save(tmp_path / "rom.npz")
+    text = (paper / "step_y.toml").read_text()
+    assert 'kind = "fem"' in text
+    (tmp_path / "fem.toml").write_text(text)
+    (tmp_path / "reduced.toml").write_text(
+        text.replace('kind = "fem"', 'kind = "reduced"\nmodel = "rom.npz"'))
+    headers = {}
+    for kind in ("fem", "reduced"):
+        out = tmp_path / kind
+        assert main(["simulate", str(tmp_path / f"{kind}.toml"), "--out", str(out),
+                     "--duration", "0.3", "--no-plots"]) == 0
+        lines = (out / "log.csv").read_text().splitlines()
+        headers[kind] = [line for line in lines if not line.startswith("#")][0]
+        assert len(lines) > 30
+    assert headers["fem"] == headers["reduced"]
