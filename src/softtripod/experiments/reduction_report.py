@@ -223,7 +223,12 @@ def _sweep_point(tripod, snaps, settings, run, full, red_config) -> dict:
     from ..simulation.reduced_plant import ReducedTripodPlant, run_inputs
 
     tic = time.perf_counter()
-    model = ReducedTripodModel.train(tripod, snaps["x"], snaps["u"], settings)
+    try:
+        model = ReducedTripodModel.train(tripod, snaps["x"], snaps["u"], settings)
+    except SimulationDiverged as exc:
+        return {"r": settings.max_modes, "n_sampled": 0, "ecsw_tolerance": settings.ecsw_tolerance,
+                "energy_tolerance": settings.energy_tolerance, "rms_pct": float("nan"),
+                "max_pct": float("nan"), "failure": str(exc)}
     train_s = time.perf_counter() - tic
     row = {"r": model.r, "n_sampled": model.n_sampled, "energy_tolerance": settings.energy_tolerance,
            "ecsw_tolerance": settings.ecsw_tolerance, "train_s": train_s}

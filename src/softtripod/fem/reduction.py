@@ -460,7 +460,9 @@ class ReducedTripodModel:
         m = model.mesh.n_elements
         G = np.empty((pick.size * r, m))
         block = np.empty((m, r))
-        for row, j in enumerate(pick):
+        skipped = 0
+        row = 0
+        for j in pick:
             q = V.T @ D[:, j]
             x = np.array(xbar)
             x[free] += (V @ q).reshape(-1, 3)
@@ -469,11 +471,17 @@ class ReducedTripodModel:
                                                    model._vol, model._mu, model._lam, free_index,
                                                    V3, block)
             if inverted:
-                raise SimulationDiverged(f"ReducedTripodModel.train: the projected snapshot {j} "
-                                         f"inverts {inverted} element(s); raise max_modes")
+                # The basis cannot represent this snapshot (too few modes): it is left out.
+                skipped += 1
+                continue
             total = block.sum(axis=0)
             scale = 1.0 / max(float(np.linalg.norm(total)), 1e-12)
             G[row * r:(row + 1) * r] = block.T * scale
+            row += 1
+        if row == 0:
+            raise SimulationDiverged("ReducedTripodModel.train: every projected snapshot inverts "
+                                     "elements; raise max_modes or lower energy_tolerance")
+        G = G[:row * r]
         b = G.sum(axis=1)
         candidates = np.flatnonzero((free_index[model._tets] >= 0).any(axis=1))
         elements, weights, residual = ecsw_weights(G, b, settings.ecsw_tolerance, candidates)
@@ -481,7 +489,8 @@ class ReducedTripodModel:
         energy = np.cumsum(s ** 2) / np.sum(s ** 2)
         info = {"singular_values": s.tolist(), "captured_energy": float(energy[r - 1]),
                 "ecsw_residual": residual, "ecsw_rows": int(G.shape[0]),
-                "n_snapshots": int(positions.shape[0]), "n_ecsw_snapshots": int(pick.size),
+                "n_snapshots": int(positions.shape[0]), "n_ecsw_snapshots": int(row),
+                "n_ecsw_skipped": int(skipped),
                 "n_candidates": int(candidates.size), "pod_s": t_pod, "ecsw_s": t_ecsw,
                 "settings": dataclasses.asdict(settings)}
         tell("rest equilibrium")
