@@ -140,6 +140,8 @@ def ecsw_weights(G: np.ndarray, b: np.ndarray, tolerance: float, candidates=None
         Relative residual to reach.
     candidates : array_like of int, optional
         Elements allowed in the set (default all).
+    batch_fraction : float
+        Elements added per outer iteration, as a fraction of the set's size (at least one).
 
     Returns
     -------

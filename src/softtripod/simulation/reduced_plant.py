@@ -103,6 +103,17 @@ def build_reduced_plant(table: dict, disturbances=(), path: str = "plant",
                         base_dir: Path | None = None) -> "ReducedTripodPlant":
     """Build the reduced plant from a scenario's [plant] table (strict; "kind" is ignored).
 
+    Parameters
+    ----------
+    table : dict
+        The parsed TOML table, keys of :class:`ReducedPlantConfig` (plus "kind").
+    disturbances : sequence of Push or AddedMass
+        The scenario's perturbations.
+    path : str
+        Dotted name of the table, for error messages.
+    base_dir : Path, optional
+        Directory a relative ``model`` path is taken from (the scenario's).
+
     Raises
     ------
     ConfigError
@@ -127,7 +138,19 @@ def _tripod_of(config: FemPlantConfig) -> Tripod:
 # --- training inputs ----------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class TrainingRun:
-    """One full-FEM run: servo angles u(t) (rad) for ``duration_s`` s, with perturbations."""
+    """One full-FEM run: servo angles u(t) (rad) for ``duration_s`` s, with perturbations.
+
+    Parameters
+    ----------
+    name : str
+        Label.
+    duration_s : float
+        Length, s.
+    angles : callable(t) -> ndarray (3,)
+        Servo angles at time t, rad from the rest pose.
+    disturbances : tuple of Push or AddedMass
+        Perturbations of the run.
+    """
 
     name: str
     duration_s: float
@@ -184,6 +207,11 @@ def training_runs(geometry=None) -> list[TrainingRun]:
     - a push (1.1 N, down and inwards) at 80 % and 50 % of each leg, at rest and at 15 deg;
     - a 20 g mass on the middle of each leg, with a slow swing of the arms;
     - two random multi-sines (4 sines of 0.3-8 Hz per motor, 8 s).
+
+    Parameters
+    ----------
+    geometry : TripodGeometry, optional
+        The kit's dimensions (for the pushes' directions); default the kit's.
     """
     from ..fem.geometry import TripodGeometry
     from ..identification import named_excitation
@@ -269,6 +297,17 @@ def collect_snapshots(config: FemPlantConfig, every: int = 2, progress=None,
                       use_cache: bool = True) -> dict:
     """Node positions of the full FEM on :func:`training_runs`, every ``every`` 10 ms step; cached.
 
+    Parameters
+    ----------
+    config : FemPlantConfig
+        The full plant.
+    every : int
+        Keep every n-th control step.
+    progress : callable(name, duration_s), optional
+        Called after each run.
+    use_cache : bool
+        Read and write the snapshot cache (:func:`softtripod.fem.meshing.cache_dir`).
+
     Returns
     -------
     dict
@@ -332,6 +371,19 @@ def reduced_model(config: FemPlantConfig, settings: ReductionSettings | None = N
     Building runs the full FEM on :func:`training_runs` (snapshots cached too), then POD and ECSW
     (:meth:`ReducedTripodModel.train`). ``info`` of the result gains "snapshot_s" (full runs) and
     "train_s".
+
+    Parameters
+    ----------
+    config : FemPlantConfig
+        The full plant.
+    settings : ReductionSettings, optional
+        Tolerances (default :class:`ReductionSettings`).
+    tripod : Tripod, optional
+        The tripod of ``config``, if already built.
+    use_cache : bool
+        Read and write the model and snapshot caches.
+    progress : callable(name, duration_s), optional
+        Called after each training run.
     """
     settings = ReductionSettings() if settings is None else settings
     tripod = _tripod_of(config) if tripod is None else tripod
@@ -347,8 +399,7 @@ def reduced_model(config: FemPlantConfig, settings: ReductionSettings | None = N
     tic = _time.perf_counter()
     model = ReducedTripodModel.train(tripod, snaps["x"], snaps["u"], settings)
     model.info["train_s"] = _time.perf_counter() - tic
-    model.info["snapshot_s"] = float(np.sum(snaps["wall_s"])) if not snaps["cached"] else \
-        float(np.sum(snaps["wall_s"]))
+    model.info["snapshot_s"] = float(np.sum(snaps["wall_s"]))
     model.info["snapshot_runs"] = snaps["names"]
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)
