@@ -157,3 +157,16 @@ def test_a_reduced_run_through_simulate_writes_the_full_runs_columns(trained, tm
         headers[kind] = [line for line in lines if not line.startswith("#")][0]
         assert len(lines) > 30
     assert headers["fem"] == headers["reduced"]
+
+
+def test_reproduce_plant_override_reaches_every_experiment():
+    from softtripod.experiments.manifest import EXPERIMENTS, load_manifest
+    from softtripod.experiments.reproduce import _with_plant_kind, scenario_table
+
+    manifest = load_manifest()
+    reduced = _with_plant_kind(manifest, "reduced")
+    assert reduced.base_dir == manifest.base_dir
+    for quick in (False, True):
+        for exp in EXPERIMENTS:
+            table = scenario_table(reduced, exp, "proposed", None, quick)["plant"]
+            assert table["kind"] == "reduced" and table["mesh"] == "coarse"

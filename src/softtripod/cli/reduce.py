@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments.reduction_report import validate_reduced_model
 
     report_dir = out.with_name(f"{out.stem}-report")
-    steps = 3 + 2 * len(experiments) + (0 if args.no_sweep else 1)
+    steps = 3 + (1 if experiments else 0) + 2 * len(experiments) + (0 if args.no_sweep else 1)
     bar = tqdm(total=steps, desc="validation", unit="run", disable=args.no_progress,
                dynamic_ncols=True)
     state = {"last": None}

@@ -7,7 +7,9 @@ configuration, :func:`validate_reduced_model` runs side by side, on the same inp
   used in training), in 10 ms control steps;
 - every paper experiment (``scenarios/paper``, the manifest's controller tables) in closed loop
   with the servo and motion-capture chain, for the proposed controller and the PID (the PID with
-  its rule gains, ``[controllers.pid]``, not the reproduction's tuned ones);
+  its rule gains, ``[controllers.pid]``, not the reproduction's tuned ones), every controller on
+  the model identified on the full FEM of this mesh as the reproduction identifies it (the "kit"
+  excitation, ``identification/`` beside the report);
 - optionally a sweep of basis size and ECSW tolerance on the first held-out input.
 
 Errors: e(t) = |P_reduced(t) - P_full(t)| (mm); the motion range of a run is the largest
@@ -94,13 +96,26 @@ def _plot_sweep(path: Path, by_modes: list, by_samples: list) -> None:
     plt.close(fig)
 
 
-def _closed_loop(experiment: str, controller: str, plant_table: dict):
+def _identified_model(fem_table: dict, out_dir: Path) -> Path:
+    """Identify the controllers' model on the full FEM as the reproduction does; its TOML path."""
+    from .manifest import load_manifest
+    from .reproduce import run_identification
+
+    manifest = load_manifest()
+    full = dataclasses.replace(manifest, full=dataclasses.replace(manifest.full, plant=fem_table))
+    full.base_dir = manifest.base_dir
+    ident_dir = out_dir / "identification"
+    ident_dir.mkdir(parents=True, exist_ok=True)
+    return run_identification(full, ident_dir, False).model_path
+
+
+def _closed_loop(experiment: str, controller: str, plant_table: dict, model_path: Path):
     from .manifest import load_manifest
     from .reproduce import experiment_metrics, scenario_table
     from .scenario import Scenario, run_scenario
 
     manifest = load_manifest()
-    data = scenario_table(manifest, experiment, controller, None, False)
+    data = scenario_table(manifest, experiment, controller, model_path, False)
     data["plant"] = dict(plant_table)
     base = manifest.path(manifest.experiments[experiment].scenario).parent
     tic = time.perf_counter()
@@ -175,11 +190,14 @@ def validate_reduced_model(rom, model_file, fem_config, out_dir, experiments=Non
     fem_table = {"kind": "fem", **{k: v for k, v in dataclasses.asdict(fem_config).items()}}
     red_table = {"kind": "reduced", **{k: v for k, v in dataclasses.asdict(red_config).items()}}
     plots = []
+    if experiments:
+        tell("identification")
+        model_path = _identified_model(fem_table, out_dir)
     for exp in experiments:
         for ctrl in controllers:
             tell(f"{exp}/{ctrl}")
-            rf, mf, wf = _closed_loop(exp, ctrl, fem_table)
-            rr, mr, wr = _closed_loop(exp, ctrl, red_table)
+            rf, mf, wf = _closed_loop(exp, ctrl, fem_table, model_path)
+            rr, mr, wr = _closed_loop(exp, ctrl, red_table, model_path)
             n = min(len(rf.t), len(rr.t))
             row = {"experiment": exp, "controller": ctrl,
                    **error_figures(rf.P_true[:n], rr.P_true[:n]), "full_s": wf, "reduced_s": wr,
