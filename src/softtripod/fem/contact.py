@@ -1,0 +1,249 @@
+"""Clearance of the FEM tripod's silicone from the servo bodies, the servo arms and the base.
+
+The FEM has no contact: the silicone may pass through the rigid parts around it. This module
+measures how close it comes, so that the servo range can be limited to where it does not.
+
+**The rigid parts** (read from SOFA's tripod tutorial, ``examples/tutorials/Tripod/details`` of
+SofaDefrost/SoftRobots; boxes in each servo's own frame):
+
+- Each servo's frame: origin on its rotation axis, x along the axis (the package's
+  :meth:`~softtripod.fem.geometry.TripodGeometry.tangential`), y up, z towards the centre (minus
+  :meth:`~softtripod.fem.geometry.TripodGeometry.radial`). The servo body sits at the working pose's
+  axis point (moved 35 mm in, ``setupanimation``); the arm's frame is the body's turned about x by
+  SOFA's angle ``rest_angle_rad + u`` (``s90servo.py``: the wheel turns about its local x; the arm
+  mesh ``SG90_servoarm.stl`` is drawn in the wheel's frame, ``actuatedarm.py`` translating it by
+  (0, -25, 0) inside a frame at (0, 25, 0)).
+- :data:`SERVO_BODY_BOXES_MM`: ``data/mesh/SG90_servomotor.stl`` as four boxes: the case
+  (x -20.7..12.1, y -21.9..5.7, z -9.5..9.0 mm), the mounting plate on top (x -18.2..14.8,
+  y 5.7..12.3, z -10.5..10.5 mm: the highest part, its top 11.0 mm above the base origin in the
+  working pose, its inner face 14.5 mm from the tripod's axis), the shaft and the pivot stub, and
+  the cable and foot at the bottom. They hold all of the STL's surface to within 0.6 mm.
+- :data:`SERVO_ARM_BOXES_MM`: ``SG90_servoarm.stl`` is a fork around the servo body: two side
+  plates beside the body (x -24.2..-17.0 and 17.4..22.4 mm, from 9.1 mm below the axis to the
+  clamp), the horn on the shaft (x 13.3..17.4 mm, +-15.9 mm along the arm) and, at the arm's end,
+  the clamp jaws around the silicone (:data:`CLAMP_JAWS_BOX_MM`, x -34.2..32.3, 16.9..37.0 mm along
+  the arm, z -7.2..15.0 mm; the clamped silicone of :meth:`TripodGeometry.in_clamp` lies inside
+  it, at 26.35..31.35 mm along the arm and z 5..15 mm).
+- :data:`BASE_TOP_Y_MM`: the top face of ``data/mesh/blueprint.stl`` (the base plate drawn under
+  the robot, y -23.90..-17.53 mm, 190 mm across), taken as an infinite plane.
+
+**The silicone's surface** (:class:`SiliconeSurface`): the mesh's boundary nodes that are not
+clamped, plus the centroids and edge midpoints of the boundary triangles whose nodes are all free.
+The clamped silicone is attached to the jaws and is left out, so the distance to the jaws is the
+free surface's: it starts at about one element from their inner face (z = 15 mm) and is negative
+only if the free leg folds back into the jaws.
+
+Signed distances are positive outside a body, negative inside (penetration depth), mm.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .._validation import as_array, as_vector
+from ..errors import ShapeError
+
+__all__ = ["SERVO_BODY_BOXES_MM", "SERVO_ARM_BOXES_MM", "CLAMP_JAWS_BOX_MM", "BASE_TOP_Y_MM",
+           "box_signed_distance", "servo_frame", "SiliconeSurface", "Clearance", "clearance",
+           "volume_ratios"]
+
+#: The SG90 body (from SOFA's ``SG90_servomotor.stl``) in the servo's frame, as boxes
+#: ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)), mm.
+SERVO_BODY_BOXES_MM = {
+    "mounting plate": ((-18.22, 14.79), (5.69, 12.32), (-10.49, 10.52)),
+    "case": ((-20.71, 12.13), (-21.94, 5.69), (-9.48, 9.02)),
+    "shaft and pivot": ((-24.88, 15.08), (-4.0, 5.0), (-6.31, 6.31)),
+    "cable and foot": ((-29.87, 7.85), (-21.94, -16.0), (-16.49, 9.02)),
+}
+#: The servo arm's fork and horn (from SOFA's ``SG90_servoarm.stl``) in the arm's frame, mm.
+SERVO_ARM_BOXES_MM = {
+    "fork plate -x": ((-24.2, -17.0), (-9.1, 37.0), (-9.1, 9.0)),
+    "fork plate +x": ((17.4, 22.4), (-9.1, 37.0), (-9.1, 9.0)),
+    "horn": ((13.34, 17.38), (-15.86, 15.87), (-3.54, 3.54)),
+}
+#: The clamp jaws at the arm's end (from ``SG90_servoarm.stl``) in the arm's frame, mm.
+CLAMP_JAWS_BOX_MM = ((-34.2, 32.3), (16.9, 37.0), (-7.2, 15.0))
+#: Height of the base plate's top face (``blueprint.stl``), mm.
+BASE_TOP_Y_MM = -17.53
+
+
+def box_signed_distance(points, box) -> np.ndarray:
+    """Signed distance (mm, (n,)) of ``points`` ((n, 3), mm) to an axis-aligned box.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 3)
+        Points in the box's frame, mm.
+    box : ((float, float), (float, float), (float, float))
+        (low, high) along x, y and z, mm.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Euclidean distance to the box outside it, minus the depth inside it.
+    """
+    p = as_array(points, "points", "box_signed_distance", (None, 3))
+    b = np.asarray(box, float)
+    if b.shape != (3, 2) or np.any(b[:, 1] <= b[:, 0]):
+        raise ShapeError(f"The 'box' parameter of box_signed_distance must be 3 (low, high) pairs "
+                         f"with low < high; got {box!r}")
+    centre = 0.5 * (b[:, 0] + b[:, 1])
+    half = 0.5 * (b[:, 1] - b[:, 0])
+    q = np.abs(p - centre) - half
+    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+    inside = np.minimum(q.max(axis=1), 0.0)
+    return outside + inside
+
+
+def servo_frame(geometry, arm: int, angle_sofa_rad: float | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Origin (mm, (3,)) and axes ((3, 3), columns x, y, z) of servo ``arm``'s body or arm frame.
+
+    Parameters
+    ----------
+    geometry : TripodGeometry
+        The kit's dimensions (working pose).
+    arm : int
+        0, 1 or 2.
+    angle_sofa_rad : float, optional
+        None for the servo body's frame; SOFA's arm angle (``rest_angle_rad + u``, rad) for the
+        arm's frame, turned about the servo's x axis.
+    """
+    from .geometry import rotation_about_axis
+    if arm not in (0, 1, 2):
+        raise ValueError(f"The 'arm' parameter of servo_frame must be 0, 1 or 2; got {arm!r}")
+    x = geometry.tangential(arm)
+    axes = np.column_stack([x, [0.0, 1.0, 0.0], -geometry.radial(arm)])
+    if angle_sofa_rad is not None:
+        axes = rotation_about_axis(x, float(angle_sofa_rad)) @ axes
+    return geometry.working_axis_point(arm), axes
+
+
+class SiliconeSurface:
+    """Sample points of the silicone's free surface (see the module's notes).
+
+    Parameters
+    ----------
+    tripod : Tripod
+        The FEM tripod.
+    """
+
+    def __init__(self, tripod):
+        mesh = tripod.mesh.tet_mesh()
+        faces = mesh.boundary_faces()
+        clamped = ~tripod.free_mask
+        free_faces = faces[~clamped[faces].any(axis=1)]
+        self.nodes = np.setdiff1d(np.unique(faces), tripod.fixed_nodes)
+        self.faces = free_faces
+        edges = np.sort(free_faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        self.edges = np.unique(edges, axis=0)
+
+    def points(self, x) -> np.ndarray:
+        """The sample points (mm, (m, 3)) for node positions ``x`` ((N, 3), mm).
+
+        Parameters
+        ----------
+        x : array_like, shape (N, 3)
+            Node positions, mm.
+        """
+        x = np.asarray(x, float)
+        return np.concatenate([x[self.nodes], x[self.faces].mean(axis=1),
+                               x[self.edges].mean(axis=1)])
+
+
+@dataclasses.dataclass(frozen=True)
+class Clearance:
+    """Smallest signed distances (mm) of the silicone's free surface to each kind of rigid part.
+
+    Attributes
+    ----------
+    servo_body_mm : float
+        To the three servo bodies.
+    servo_arm_mm : float
+        To the three arms' forks and horns.
+    clamp_jaws_mm : float
+        To the three clamps' jaws (of the order of one element at the attachment; < 0 if the free
+        leg folds into them).
+    base_mm : float
+        Above the base plate's top face.
+    servo_body_arm : int
+        Which servo body (0-2) is the closest.
+    servo_body_point_mm : ndarray, shape (3,)
+        The silicone point closest to it, mm.
+    """
+
+    servo_body_mm: float
+    servo_arm_mm: float
+    clamp_jaws_mm: float
+    base_mm: float
+    servo_body_arm: int
+    servo_body_point_mm: np.ndarray
+
+    @property
+    def minimum_mm(self) -> float:
+        """The smallest of the body, arm and base clearances, mm (the jaws left out)."""
+        return min(self.servo_body_mm, self.servo_arm_mm, self.base_mm)
+
+
+def clearance(tripod, x, u, surface: SiliconeSurface | None = None) -> Clearance:
+    """Clearances of the silicone (node positions ``x``) from the rigid parts at servo angles ``u``.
+
+    Parameters
+    ----------
+    tripod : Tripod
+        The FEM tripod (its geometry places the servos).
+    x : array_like, shape (N, 3)
+        Node positions, mm (e.g. :meth:`Tripod.static_pose`).
+    u : array_like, shape (3,)
+        The servo angles of that pose, rad from the rest pose.
+    surface : SiliconeSurface, optional
+        Precomputed sample points' definition (default built from ``tripod``).
+
+    Returns
+    -------
+    Clearance
+    """
+    u = as_vector(u, "u", "clearance", size=3)
+    surface = SiliconeSurface(tripod) if surface is None else surface
+    pts = surface.points(as_array(x, "x", "clearance", (tripod.n_nodes, 3)))
+    g = tripod.geometry
+    body = np.inf
+    body_arm, body_point = 0, pts[0]
+    arm_d = np.inf
+    jaws = np.inf
+    for k in range(3):
+        origin, axes = servo_frame(g, k)
+        local = (pts - origin) @ axes
+        d = np.min([box_signed_distance(local, box) for box in SERVO_BODY_BOXES_MM.values()],
+                   axis=0)
+        j = int(np.argmin(d))
+        if d[j] < body:
+            body, body_arm, body_point = float(d[j]), k, pts[j].copy()
+        origin, axes = servo_frame(g, k, g.rest_angle_rad + float(u[k]))
+        local = (pts - origin) @ axes
+        for box in SERVO_ARM_BOXES_MM.values():
+            arm_d = min(arm_d, float(box_signed_distance(local, box).min()))
+        jaws = min(jaws, float(box_signed_distance(local, CLAMP_JAWS_BOX_MM).min()))
+    base = float(pts[:, 1].min() - BASE_TOP_Y_MM)
+    return Clearance(body, arm_d, jaws, base, body_arm, body_point)
+
+
+def volume_ratios(tripod, x) -> np.ndarray:
+    """Volume ratio V/V0 (= det F of the linear tetrahedra) of every element at positions ``x``.
+
+    Parameters
+    ----------
+    tripod : Tripod
+        The FEM tripod.
+    x : array_like, shape (N, 3)
+        Node positions, mm.
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        <= 0 for an inverted element.
+    """
+    mesh = tripod.mesh.tet_mesh()
+    return mesh.volumes(x) / mesh.volumes()
