@@ -39,6 +39,7 @@ Signed distances are positive outside a body, negative inside (penetration depth
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -47,7 +48,7 @@ from ..errors import ShapeError
 
 __all__ = ["SERVO_BODY_BOXES_MM", "SERVO_ARM_BOXES_MM", "CLAMP_JAWS_BOX_MM", "BASE_TOP_Y_MM",
            "box_signed_distance", "servo_frame", "SiliconeSurface", "Clearance", "clearance",
-           "volume_ratios"]
+           "volume_ratios", "CONTACT_MARGIN_MM", "ContactFreeRange", "contact_free_range"]
 
 #: The SG90 body (from SOFA's ``SG90_servomotor.stl``) in the servo's frame, as boxes
 #: ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)), mm.
@@ -247,3 +248,134 @@ def volume_ratios(tripod, x) -> np.ndarray:
     """
     mesh = tripod.mesh.tet_mesh()
     return mesh.volumes(x) / mesh.volumes()
+
+
+#: Clearance kept from the servo bodies, the arms and the base in the contact-free range, mm
+#: (covers the boxes' 0.6 mm fit of the STL and the straight edges of linear elements).
+CONTACT_MARGIN_MM = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class ContactFreeRange:
+    """A servo range (the same for the three arms) over which the silicone touches nothing.
+
+    Attributes
+    ----------
+    lower_rad, upper_rad : float
+        The range, rad from the rest pose.
+    margin_mm : float
+        Clearance kept from the servo bodies, arms and base, mm (the jaws: no penetration).
+    lower_limited_by, upper_limited_by : str
+        What binds at each end ("servo body", "servo arm", "base", "clamp jaws", or "range" when
+        the full range is free).
+    check : Clearance
+        The smallest clearances over the 27 poses of the range's 3 x 3 x 3 grid (each field the
+        minimum over the poses).
+    min_volume_ratio : float
+        Smallest V/V0 of any element over those poses.
+    """
+
+    lower_rad: float
+    upper_rad: float
+    margin_mm: float
+    lower_limited_by: str
+    upper_limited_by: str
+    check: Clearance
+    min_volume_ratio: float
+
+
+def _worst(clearances) -> Clearance:
+    cs = list(clearances)
+    j = int(np.argmin([c.servo_body_mm for c in cs]))
+    return Clearance(cs[j].servo_body_mm, min(c.servo_arm_mm for c in cs),
+                     min(c.clamp_jaws_mm for c in cs), min(c.base_mm for c in cs),
+                     cs[j].servo_body_arm, cs[j].servo_body_point_mm)
+
+
+def _binding(c: Clearance, margin: float) -> str:
+    values = {"servo body": c.servo_body_mm - margin, "servo arm": c.servo_arm_mm - margin,
+              "base": c.base_mm - margin, "clamp jaws": c.clamp_jaws_mm}
+    return min(values, key=values.get)
+
+
+def contact_free_range(solver, margin_mm: float = CONTACT_MARGIN_MM, range_rad=None,
+                       tol_rad: float = math.radians(0.5), n_others: int = 5) -> ContactFreeRange:
+    """Narrow the servo range to where the silicone keeps clear of the rigid parts.
+
+    The lower end is the lowest angle a such that, with one arm at a and the other two anywhere
+    on ``n_others`` angles from a to the upper limit, the free surface keeps ``margin_mm`` from
+    the servo bodies, the arms and the base and does not enter the clamp jaws; the upper end
+    likewise with one arm at b and the others from the lower end to b. Both by bisection (to
+    ``tol_rad``) from the full range, assuming the clearance grows towards the rest pose; arm 1
+    stands for the three (the kit is three-fold symmetric). The result is then checked on the 27
+    poses of its 3 x 3 x 3 grid.
+
+    Parameters
+    ----------
+    solver : softtripod.fem.workspace.StaticSolver
+        Static equilibria of the tripod.
+    margin_mm : float
+        Clearance to keep, mm.
+    range_rad : (float, float), optional
+        The range to narrow, rad (default SOFA's real-robot limits, ``model.angles``).
+    tol_rad : float
+        Bisection tolerance, rad.
+    n_others : int
+        Angles of the other two arms tried at each candidate end (>= 2).
+
+    Returns
+    -------
+    ContactFreeRange
+
+    Raises
+    ------
+    SimulationDiverged
+        A pose has no static equilibrium.
+    """
+    from ..model.angles import U_MAX_RAD, U_MIN_RAD
+    tripod = solver.tripod
+    surface = SiliconeSurface(tripod)
+    lo, hi = (U_MIN_RAD, U_MAX_RAD) if range_rad is None else (float(v) for v in range_rad)
+    if not lo < 0.0 < hi:
+        raise ValueError(f"The 'range_rad' parameter of contact_free_range must contain 0; "
+                         f"got {range_rad!r}")
+
+    def worst(first: float, others) -> Clearance:
+        cs = []
+        for i, v in enumerate(others):
+            for w in others[i:]:
+                u = np.array([first, v, w])
+                cs.append(clearance(tripod, solver.solve(u), u, surface))
+        return _worst(cs)
+
+    def ok(c: Clearance) -> bool:
+        return c.minimum_mm >= margin_mm and c.clamp_jaws_mm >= 0.0
+
+    def bisect(free_end: float, far_end: float, others_of) -> tuple[float, str]:
+        c = worst(far_end, others_of(far_end))
+        if ok(c):
+            return far_end, "range"
+        reason = _binding(c, margin_mm)
+        good, bad = free_end, far_end
+        while abs(bad - good) > tol_rad:
+            mid = 0.5 * (good + bad)
+            c = worst(mid, others_of(mid))
+            if ok(c):
+                good = mid
+            else:
+                bad, reason = mid, _binding(c, margin_mm)
+        return good, reason
+
+    lower, lower_reason = bisect(0.0, lo, lambda a: list(np.linspace(a, hi, n_others)))
+    upper, upper_reason = bisect(0.0, hi, lambda b: list(np.linspace(lower, b, n_others)))
+    grid = (lower, 0.5 * (lower + upper), upper)
+    cs, ratio = [], np.inf
+    for a in grid:
+        for b in grid:
+            for c in grid:
+                u = np.array([a, b, c])
+                x = solver.solve(u)
+                cs.append(clearance(tripod, x, u, surface))
+                ratio = min(ratio, float(volume_ratios(tripod, x).min()))
+    return ContactFreeRange(lower, upper, float(margin_mm), lower_reason, upper_reason,
+                            _worst(cs), ratio)

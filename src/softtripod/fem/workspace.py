@@ -323,9 +323,21 @@ def equal_angle_curve(solver: StaticSolver, u_rad) -> np.ndarray:
     return np.array([solver.P([a, a, a]) for a in u])
 
 
-def _solve_reach(smap: StaticMap, target: np.ndarray, starts) -> tuple[float, np.ndarray, np.ndarray]:
-    from scipy.optimize import least_squares
+def _bounds(smap: StaticMap, range_rad, owner: str) -> tuple[float, float]:
     lo, hi = smap.range_rad
+    if range_rad is None:
+        return lo, hi
+    a, b = _check_range(range_rad, owner)
+    if a < lo - 1e-12 or b > hi + 1e-12:
+        raise ConfigError(f"The 'range_rad' parameter of {owner} must lie inside the map's range "
+                          f"({lo:.4f}, {hi:.4f}) rad; got {range_rad!r}")
+    return a, b
+
+
+def _solve_reach(smap: StaticMap, target: np.ndarray, starts, bounds
+                 ) -> tuple[float, np.ndarray, np.ndarray]:
+    from scipy.optimize import least_squares
+    lo, hi = bounds
     best = None
     for u0 in starts:
         u0 = np.clip(u0, lo + 1e-9, hi - 1e-9)
@@ -340,22 +352,22 @@ def _solve_reach(smap: StaticMap, target: np.ndarray, starts) -> tuple[float, np
     return best
 
 
-def _starts(smap: StaticMap, target: np.ndarray):
-    P0 = smap.P0
-    lo, hi = smap.range_rad
+def _starts(smap: StaticMap, target: np.ndarray, bounds, faces: bool = True):
+    lo, hi = bounds
     J0 = smap.jacobian(np.zeros(3))
-    lin = np.linalg.solve(J0, target - P0)
-    starts = [np.clip(lin, lo, hi), np.zeros(3)]
-    # one start near each face centre of the range: the nearest point may lie on any face
-    for arm in range(3):
-        for limit in (lo, hi):
-            u = np.clip(lin, lo, hi)
-            u[arm] = limit
-            starts.append(u)
+    lin = np.clip(np.linalg.solve(J0, target - smap.P0), lo, hi)
+    starts = [lin, np.clip(np.zeros(3), lo, hi)]
+    if faces:
+        # one start on each face of the range: the nearest point may lie on any of them
+        for arm in range(3):
+            for limit in (lo, hi):
+                u = lin.copy()
+                u[arm] = limit
+                starts.append(u)
     return starts
 
 
-def reach_distance(smap: StaticMap, target) -> tuple[float, np.ndarray, np.ndarray]:
+def reach_distance(smap: StaticMap, target, range_rad=None) -> tuple[float, np.ndarray, np.ndarray]:
     """Distance (mm) from ``target`` to the reachable set of ``smap``, with the closest pose.
 
     Minimises |P(u) - target| over u in the range box (bound-constrained least squares on the
@@ -367,6 +379,8 @@ def reach_distance(smap: StaticMap, target) -> tuple[float, np.ndarray, np.ndarr
         The workspace map.
     target : array_like, shape (3,)
         The point, mm.
+    range_rad : (float, float), optional
+        A narrower servo range to use (inside the map's), rad; default the map's.
 
     Returns
     -------
@@ -378,7 +392,8 @@ def reach_distance(smap: StaticMap, target) -> tuple[float, np.ndarray, np.ndarr
         That point, mm.
     """
     target = as_vector(target, "target", "reach_distance", size=3)
-    return _solve_reach(smap, target, _starts(smap, target))
+    bounds = _bounds(smap, range_rad, "reach_distance")
+    return _solve_reach(smap, target, _starts(smap, target, bounds), bounds)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -409,7 +424,7 @@ class TargetCheck:
     angle_margin_rad: float
 
 
-def check_targets(smap: StaticMap, targets) -> list[TargetCheck]:
+def check_targets(smap: StaticMap, targets, range_rad=None) -> list[TargetCheck]:
     """Check targets or reference samples (mm, (n, 3)) against the static workspace ``smap``.
 
     Each sample is warm-started from the previous one's angles, so a sampled trajectory costs
@@ -421,6 +436,9 @@ def check_targets(smap: StaticMap, targets) -> list[TargetCheck]:
         The workspace map (:func:`sample_static_map`).
     targets : array_like, shape (n, 3) or (3,)
         The points, mm.
+    range_rad : (float, float), optional
+        A narrower servo range (e.g. :data:`softtripod.fem.contact.CONTACT_FREE_RANGE_RAD`), rad;
+        default the map's.
 
     Returns
     -------
@@ -431,13 +449,13 @@ def check_targets(smap: StaticMap, targets) -> list[TargetCheck]:
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ShapeError(f"The 'targets' parameter of check_targets must have shape (n, 3); "
                          f"got {np.shape(targets)}")
-    lo, hi = smap.range_rad
+    lo, hi = bounds = _bounds(smap, range_rad, "check_targets")
     out, previous = [], None
     for p in pts:
-        starts = _starts(smap, p)
+        starts = _starts(smap, p, bounds)
         if previous is not None:
             starts.insert(0, previous)
-        d, u, closest = _solve_reach(smap, p, starts)
+        d, u, closest = _solve_reach(smap, p, starts, bounds)
         previous = u
         reachable = d < REACH_TOLERANCE_MM
         margin = float(min(np.min(u - lo), np.min(hi - u)))
@@ -446,11 +464,12 @@ def check_targets(smap: StaticMap, targets) -> list[TargetCheck]:
 
 
 def horizontal_reach(smap: StaticMap, centre, azimuth_rad: float, max_mm: float = 60.0,
-                     tol_mm: float = 0.01) -> float:
+                     tol_mm: float = 0.01, range_rad=None) -> float:
     """How far (mm) P can go from ``centre`` along the horizontal direction ``azimuth_rad``.
 
     The largest t with ``centre + t (cos a, 0, sin a)`` reachable, found by bisection (the
-    reachable part of the ray is taken to be one segment from the centre).
+    reachable part of the ray is taken to be one segment from the centre); accurate to
+    ``tol_mm`` + :data:`REACH_TOLERANCE_MM` on the map.
 
     Parameters
     ----------
@@ -464,22 +483,24 @@ def horizontal_reach(smap: StaticMap, centre, azimuth_rad: float, max_mm: float 
         Upper end of the search, mm.
     tol_mm : float
         Bisection tolerance, mm.
+    range_rad : (float, float), optional
+        A narrower servo range, rad; default the map's.
     """
     c = as_vector(centre, "centre", "horizontal_reach", size=3)
     d = np.array([math.cos(azimuth_rad), 0.0, math.sin(azimuth_rad)])
     check_positive(max_mm, "max_mm", "horizontal_reach")
     check_positive(tol_mm, "tol_mm", "horizontal_reach")
-    if reach_distance(smap, c)[0] >= REACH_TOLERANCE_MM:
+    bounds = _bounds(smap, range_rad, "horizontal_reach")
+    dist, u_prev, _ = _solve_reach(smap, c, _starts(smap, c, bounds), bounds)
+    if dist >= REACH_TOLERANCE_MM:
         return 0.0
     lo, hi = 0.0, float(max_mm)
-    u_prev = None
     while hi - lo > tol_mm:
         mid = 0.5 * (lo + hi)
         target = c + mid * d
-        starts = _starts(smap, target)
-        if u_prev is not None:
-            starts.insert(0, u_prev)
-        dist, u, _ = _solve_reach(smap, target, starts)
+        # from the last reachable pose (close by) and the linear guess
+        starts = [u_prev] + _starts(smap, target, bounds, faces=False)
+        dist, u, _ = _solve_reach(smap, target, starts, bounds)
         if dist < REACH_TOLERANCE_MM:
             lo, u_prev = mid, u
         else:
@@ -487,8 +508,8 @@ def horizontal_reach(smap: StaticMap, centre, azimuth_rad: float, max_mm: float 
     return lo
 
 
-def largest_circle(smap: StaticMap, centre, n_azimuths: int = 72, tol_mm: float = 0.01
-                   ) -> tuple[float, np.ndarray, np.ndarray]:
+def largest_circle(smap: StaticMap, centre, n_azimuths: int = 72, tol_mm: float = 0.01,
+                   range_rad=None) -> tuple[float, np.ndarray, np.ndarray]:
     """Radius (mm) of the largest horizontal circle about ``centre`` inside the reachable set.
 
     The smallest :func:`horizontal_reach` over ``n_azimuths`` equally spaced azimuths (the reach
@@ -504,6 +525,8 @@ def largest_circle(smap: StaticMap, centre, n_azimuths: int = 72, tol_mm: float 
         Number of azimuths sampled over 360 deg.
     tol_mm : float
         Bisection tolerance of each reach, mm.
+    range_rad : (float, float), optional
+        A narrower servo range, rad; default the map's.
 
     Returns
     -------
@@ -518,7 +541,8 @@ def largest_circle(smap: StaticMap, centre, n_azimuths: int = 72, tol_mm: float 
         raise ConfigError(f"The 'n_azimuths' parameter of largest_circle must be an integer >= 3; "
                           f"got {n_azimuths!r}")
     az = np.arange(n_azimuths) * (2.0 * math.pi / n_azimuths)
-    reach = np.array([horizontal_reach(smap, centre, a, tol_mm=tol_mm) for a in az])
+    reach = np.array([horizontal_reach(smap, centre, a, tol_mm=tol_mm, range_rad=range_rad)
+                      for a in az])
     return float(reach.min()), az, reach
 
 
