@@ -2,7 +2,8 @@
 
     python benchmarks/bench_fem_tripod.py                 # speed, time split, memory
     python benchmarks/bench_fem_tripod.py --convergence   # the studies of docs/fem_convergence.md
-    python benchmarks/bench_fem_tripod.py --workspace     # the static workspace of docs/fem.md
+
+The static workspace of docs/fem.md is ``benchmarks/bench_fem_workspace.py``.
 
 Angles are in the kit's working direction (positive: arm tip towards the centre, P comes down;
 :mod:`softtripod.model.frame`). Speed: the plant follows a 1 Hz sinusoid of the servo angles
@@ -34,17 +35,15 @@ import numpy as np  # noqa: E402
 from softtripod.errors import SimulationDiverged  # noqa: E402
 from softtripod.fem.condensation import condense_details  # noqa: E402
 from softtripod.fem.geometry import TripodGeometry  # noqa: E402
-from softtripod.fem.integrators import static_equilibrium  # noqa: E402
 from softtripod.fem.meshing import generate_tripod_mesh  # noqa: E402
 from softtripod.fem.tripod import Tripod  # noqa: E402
+from softtripod.fem.workspace import StaticSolver  # noqa: E402
 from softtripod.simulation.fem_plant import FemPlantConfig, FemTripodPlant  # noqa: E402
 
 SOFA_MS_PER_10MS = 18.5
 CONTROL_DT_S = 0.01
 #: The working point, deg on all arms (the condensation's default operating point).
 WORKING_DEG = 12.0
-#: The servo range of the workspace map, deg.
-RANGE_DEG = (0.0, 30.0)
 
 
 def _angles(t: float) -> np.ndarray:
@@ -143,14 +142,15 @@ def run_speed(args) -> None:
               f"RSS growth {r['maxrss_growth_mb']:.1f} MB  factor {r['lu_mb']:.2f} MB")
 
 
-#: The steps of the time-step study, deg: all arms 10 -> 14 (vertical), arm 1 12 -> 16 (sideways).
-STEPS_DEG = {"all arms 10 -> 14 deg": ((10.0, 10.0, 10.0), (14.0, 14.0, 14.0)),
-             "arm 1 12 -> 16 deg": ((12.0, 12.0, 12.0), (16.0, 12.0, 12.0))}
+#: The steps of the time-step study, deg from the rest pose: all arms 0 -> 4 (P rises), arm 1
+#: 0 -> 4 (P moves sideways, away from motor 1).
+STEPS_DEG = {"all arms 0 -> 4 deg": ((0.0, 0.0, 0.0), (4.0, 4.0, 4.0)),
+             "arm 1 0 -> 4 deg": ((0.0, 0.0, 0.0), (4.0, 0.0, 0.0))}
 
 
 def _step_response(internal_dt_s: float, integrator: str, damping: float, level: str = "coarse",
                    duration_s: float = 0.5, call_dt_s: float = 0.01,
-                   step: str = "all arms 10 -> 14 deg") -> np.ndarray:
+                   step: str = "all arms 0 -> 4 deg") -> np.ndarray:
     u0, u1 = (np.radians(a) for a in STEPS_DEG[step])
     plant = FemTripodPlant(FemPlantConfig(mesh=level, internal_dt_s=internal_dt_s,
                                           integrator=integrator, damping=damping))
@@ -162,11 +162,28 @@ def _step_response(internal_dt_s: float, integrator: str, damping: float, level:
     return np.array(P), plant.substep_halvings
 
 
+def _reach_towards_motor_1(solver, P0) -> tuple[float, np.ndarray]:
+    """|P_x - P0_x| with arm 1 at the lower limit and arms 2, 3 equal, solved for P_y = P0_y."""
+    from softtripod.model.angles import U_MIN_RAD
+
+    def height(s):
+        return solver.P([U_MIN_RAD, s, s])
+
+    a, b = 0.0, 0.8
+    fa, fb = height(a)[1] - P0[1], height(b)[1] - P0[1]
+    for _ in range(12):                      # secant on a smooth monotone function
+        s = b - fb * (b - a) / (fb - fa)
+        P = height(s)
+        a, fa, b, fb = b, fb, s, P[1] - P0[1]
+        if abs(fb) < 1e-3:
+            break
+    return abs(P[0] - P0[0]), P
+
+
 def run_convergence(args) -> None:
-    print("time-step study: P(t) after a step of all three servos from 10 to 14 deg (P_y from "
-          "about 18 to 14 mm), and of servo 1 from 12 to 16 deg (the others at 12; P moves "
-          "sideways), at the servo's speed (within the first 10 ms), sampled every 10 ms for "
-          "0.5 s, coarse mesh")
+    print("time-step study: P(t) after a step of all three servos from 0 to 4 deg (P rises), "
+          "and of servo 1 from 0 to 4 deg (the others at 0; P moves sideways), at the servo's "
+          "speed (within the first 10 ms), sampled every 10 ms for 0.5 s, coarse mesh")
     print("change = max_t |P_dt(t) - P_dt/2(t)| / max_t |P_dt/2(t) - P(0)|\n")
     dts = [0.01, 0.005, 0.0025, 0.00125, 0.000625]
     cases = [(step, damping, integrator) for step in STEPS_DEG for damping in (0.01, 0.002)
@@ -182,151 +199,35 @@ def run_convergence(args) -> None:
             late = np.abs(responses[a][0][5:] - ref[5:]).max() / amp
             print(f"[{step}] damping {damping:5.3f} s {integrator:>15}  dt {a * 1e3:6.3f} ms vs "
                   f"{b * 1e3:6.3f} ms: change {100 * change:6.2f} % (after 50 ms "
-                  f"{100 * late:5.2f} %), amplitude {amp:.3f} mm, halved steps "
-                  f"{responses[a][1]}", flush=True)
+                  f"{100 * late:5.2f} %), amplitude {amp:.3f} mm, abs {np.abs(responses[a][0] - ref).max():.4f} mm, "
+                  f"halved steps {responses[a][1]}", flush=True)
     if args.skip_mesh:
         return
-    print(f"\nmesh study: gravity sag of P at u = 0, P_y, static gain dP/du and the first natural "
-          f"frequency of the condensed model at u = {WORKING_DEG:g} deg on all servos")
+    from softtripod.model.angles import U_MAX_RAD, U_MIN_RAD
+    print("\nmesh study at the rest pose (u = 0): P0, the static gain dP/du of the condensed "
+          "model (mm/rad), its first natural frequency, P_y at equal angles on the range's limits, "
+          "and the reach from P0 towards motor 1 at the rest height")
     g = TripodGeometry()
-    meshes = [("coarse", None), ("medium", None), ("fine", None)]
+    meshes = [(level, None) for level in args.levels]
     if args.reference:
-        meshes += [("ref 3.5mm/5", (3.5, 5)), ("ref 2.5mm/6", (2.5, 6))]
+        meshes += [("ref 3.5mm/5", (3.5, 5))]
     for name, spec in meshes:
+        t0 = time.perf_counter()
         tripod = (Tripod(level=name) if spec is None
                   else Tripod(mesh=generate_tripod_mesh(g, spec[0], spec[1])))
-        model = tripod.build_model()
-        x = static_equilibrium(model, tripod.fixed_nodes, tripod.fixed_positions(np.zeros(3)))
-        sag = g.top_point[1] - tripod.top_point(x)[1]
-        c = condense_details(tripod, np.radians([WORKING_DEG] * 3))
+        c = condense_details(tripod)
         S = c.static_gain
-        print(f"{name:>12} {tripod.n_nodes:>6} nodes {tripod.mesh.n_tets:>6} tets: sag {sag:.3f} mm, "
-              f"P_y {c.P0[1]:.2f} mm, dPx/du1 {S[0, 0]:.2f} mm/rad, dPz/du2 {S[2, 1]:.2f} mm/rad, "
-              f"dPy/du1 {S[1, 0]:.2f} mm/rad, f1 {c.natural_frequencies_hz()[0]:.1f} Hz",
-              flush=True)
-
-
-class _Statics:
-    """Static equilibria of one tripod, warm-started from the nearest solved angles."""
-
-    def __init__(self, level: str):
-        self.tripod = Tripod(level=level)
-        self.model = self.tripod.build_model()
-        self.solved: list[tuple[np.ndarray, np.ndarray]] = []
-
-    def P(self, u_deg) -> np.ndarray:
-        """P at static equilibrium under the angles ``u_deg`` (deg), mm."""
-        u = np.radians(np.asarray(u_deg, float))
-        t = self.tripod
-        x = None
-        if self.solved:
-            # continuation from the nearest solved pose (the map moves in small steps) ...
-            u_from, x_from = min(self.solved, key=lambda s: float(np.abs(s[0] - u).max()))
-            n = max(1, math.ceil(float(np.abs(u - u_from).max()) / 0.05))
-            try:
-                x = x_from
-                for j in range(1, n + 1):
-                    x = static_equilibrium(self.model, t.fixed_nodes,
-                                           t.fixed_positions(u_from + (u - u_from) * (j / n)),
-                                           x0=x)
-            except SimulationDiverged:
-                x = None
-        if x is None:
-            # ... or from the flat pose, as the plant's reset
-            x = t.static_pose(u, self.model)
-        self.solved.append((u, x))
-        return t.top_point(x)
-
-
-def _solve_height(statics: _Statics, family, lo: float, hi: float, target_mm: float):
-    """Parameter s in [lo, hi] with P_y(family(s)) = target (P_y decreasing in s), or None."""
-    f_lo = statics.P(family(lo))[1] - target_mm
-    f_hi = statics.P(family(hi))[1] - target_mm
-    if f_lo < 0.0 or f_hi > 0.0:
-        return None
-    side = 0
-    for _ in range(40):                      # Illinois regula falsi on a monotone function
-        s = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-        f = statics.P(family(s))[1] - target_mm
-        if abs(f) < 1e-3:
-            return s
-        if f > 0.0:
-            lo, f_lo = s, f
-            if side == 1:
-                f_hi *= 0.5
-            side = 1
-        else:
-            hi, f_hi = s, f
-            if side == -1:
-                f_lo *= 0.5
-            side = -1
-    return s
-
-
-def run_workspace(args) -> None:
-    lo_deg, hi_deg = args.range_deg
-    target = args.height
-    for level in args.levels:
-        st = _Statics(level)
-        print(f"\n== {level} mesh ({st.tripod.n_nodes} nodes): static P under equal angles, mm")
-        for deg in np.arange(lo_deg, hi_deg + 1e-9, 3.0):
-            P = st.P([deg] * 3)
-            print(f"  u = {deg:4.0f} deg: P = ({P[0]:6.2f}, {P[1]:6.2f}, {P[2]:6.2f})", flush=True)
-        b0 = _solve_height(st, lambda s: [s] * 3, lo_deg, hi_deg, target)
-        P0 = st.P([b0] * 3)
-        print(f"  P_y = {target:g} mm at u = {b0:.2f} deg on all arms; P = {np.round(P0, 2)}")
-        radial = st.tripod.geometry.radial(0)
-        print(f"  reach at P_y = {target:g} mm along motor 1's azimuth (+x = towards motor 1), "
-              f"u in [{lo_deg:g}, {hi_deg:g}] deg")
-        for label, shape in (("arm 1 more inward  ", np.array([1.0, 0.0, 0.0])),
-                             ("arms 2, 3 more inward", np.array([0.0, 1.0, 1.0]))):
-            for delta in np.arange(3.0, hi_deg - lo_deg + 1e-9, 3.0):
-                s = _solve_height(st, lambda b: b + delta * shape, lo_deg,
-                                  hi_deg - delta, target)
-                if s is None:
-                    print(f"    {label} by {delta:4.0f} deg: P_y = {target:g} mm not reachable")
-                    break
-                u = s + delta * shape
-                dP = st.P(u) - P0
-                print(f"    {label} by {delta:4.0f} deg (u = {np.round(u, 1)} deg): dP = "
-                      f"({dP[0]:6.2f}, {dP[1]:5.2f}, {dP[2]:6.2f}) mm, along motor 1 "
-                      f"{dP @ radial:6.2f} mm", flush=True)
-        # The boundary of the reachable set in the plane P_y = target: one arm at a range limit,
-        # the other two spread; the largest circle about P0 inside it is the tracking amplitude
-        # the servo range allows.
-        boundary = []
-        for arm in range(3):
-            others = [k for k in range(3) if k != arm]
-            for limit in (lo_deg, hi_deg):
-                for a in np.linspace(lo_deg, hi_deg, args.boundary_points):
-                    def family(b, a=a, arm=arm, limit=limit, others=others):
-                        u = np.empty(3)
-                        u[arm], u[others[0]], u[others[1]] = limit, a, b
-                        return u
-                    b = _solve_height(st, family, lo_deg, hi_deg, target)
-                    if b is not None:
-                        boundary.append(st.P(family(b)) - P0)
-        pts = np.array(boundary)[:, [0, 2]]
-        r = np.hypot(pts[:, 0], pts[:, 1])
-        ang = np.degrees(np.arctan2(pts[:, 1], pts[:, 0]))
-        order = np.argsort(ang)
-        print(f"  boundary of the reachable set at P_y = {target:g} mm ({len(pts)} points): "
-              f"distance from P0 {r.min():.2f} to {r.max():.2f} mm")
-        for k in order[::max(1, len(order) // 24)]:
-            print(f"    azimuth {ang[k]:7.1f} deg: {r[k]:6.2f} mm")
-        print(f"  largest horizontal circle about P0 inside the sampled boundary: radius "
-              f"{_inscribed_radius(pts[order]):.2f} mm", flush=True)
-
-
-def _inscribed_radius(polygon: np.ndarray) -> float:
-    """Distance from the origin to the closed polyline ``polygon`` ((n, 2), sorted by angle)."""
-    a = polygon
-    b = np.roll(polygon, -1, axis=0)
-    d = b - a
-    t = np.clip(np.einsum("ij,ij->i", -a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300),
-                0.0, 1.0)
-    closest = a + t[:, None] * d
-    return float(np.hypot(closest[:, 0], closest[:, 1]).min())
+        solver = StaticSolver(tripod)
+        lo, hi = solver.P([U_MIN_RAD] * 3), solver.P([U_MAX_RAD] * 3)
+        reach, _ = _reach_towards_motor_1(solver, c.P0)
+        print(f"{name:>12} {tripod.n_nodes:>6} nodes {tripod.mesh.n_tets:>6} tets: P0 "
+              f"({c.P0[0]:.2f}, {c.P0[1]:.2f}, {c.P0[2]:.2f}) mm, f1 {c.natural_frequencies_hz()[0]:.1f} Hz, "
+              f"P_y {lo[1]:.2f} .. {hi[1]:.2f} mm, reach to motor 1 {reach:.2f} mm "
+              f"({time.perf_counter() - t0:.0f} s)")
+        for row, axis in enumerate("xyz"):
+            print(f"{'':>14} dP{axis}/du = " + ", ".join(f"{v:+8.3f}" for v in S[row])
+                  + " mm/rad = " + ", ".join(f"{v:+7.4f}" for v in S[row] / math.degrees(1.0))
+                  + " mm/deg", flush=True)
 
 
 def main(argv=None) -> int:
@@ -334,28 +235,18 @@ def main(argv=None) -> int:
     parser.add_argument("--convergence", action="store_true", help="run the convergence studies")
     parser.add_argument("--reference", action="store_true",
                         help="with --convergence: add two finer reference meshes (slow)")
-    parser.add_argument("--workspace", action="store_true",
-                        help="map the static workspace over the servo range (docs/fem.md)")
-    parser.add_argument("--height", type=float, default=20.0,
-                        help="with --workspace: height P_y of the reach study, mm (20)")
-    parser.add_argument("--range-deg", nargs=2, type=float, default=list(RANGE_DEG),
-                        metavar=("LO", "HI"),
-                        help="with --workspace: servo range of the map, deg (0 30)")
-    parser.add_argument("--boundary-points", type=int, default=11,
-                        help="with --workspace: samples per face of the servo range (11)")
     parser.add_argument("--quick", action="store_true",
                         help="with --convergence: only the default damping and integrator")
     parser.add_argument("--skip-mesh", action="store_true",
                         help="with --convergence: only the time-step study")
-    parser.add_argument("--levels", nargs="+", default=["coarse", "medium", "fine"])
+    parser.add_argument("--levels", nargs="+", default=["coarse", "medium", "fine"],
+                        help="meshes of the speed benchmark and of the mesh study")
     parser.add_argument("--law", choices=("neo-hookean", "corotational"), default="neo-hookean",
                         help="constitutive law (the plant's default is neo-hookean)")
     parser.add_argument("--steps", type=int, default=200, help="control steps per repetition")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
-    if args.workspace:
-        run_workspace(args)
-    elif args.convergence:
+    if args.convergence:
         run_convergence(args)
     else:
         run_speed(args)

@@ -56,7 +56,7 @@ def _summary(checks):
 def run_mesh(level: str, args) -> dict:
     t_start = time.perf_counter()
     tripod = Tripod(level=level)
-    solver = ws.StaticSolver(tripod, step_rad=0.4)
+    solver = ws.StaticSolver(tripod)
     surface = contact.SiliconeSurface(tripod)
     poses = []
 
@@ -67,7 +67,7 @@ def run_mesh(level: str, args) -> dict:
                       "ratio_min": float(contact.volume_ratios(tripod, x).min()),
                       "ratio_max": float(contact.volume_ratios(tripod, x).max())})
 
-    grid = ws.range_grid(*args.grid)
+    grid = ws.range_grid(*(args.grid or ((2, 6) if level == "coarse" else (2, 5))))
     smap = ws.sample_static_map(tripod, grid, observe=observe, solver=solver)
     t_map = time.perf_counter() - t_start
     P0 = smap.P0
@@ -290,8 +290,9 @@ def main(argv=None) -> int:
                         choices=("coarse", "medium", "fine"), help="mesh levels (coarse)")
     parser.add_argument("--out", type=Path, default=Path("docs/figures"),
                         help="folder of the figures and the JSON numbers (docs/figures)")
-    parser.add_argument("--grid", nargs=2, type=int, default=[2, 6], metavar=("BELOW", "ABOVE"),
-                        help="grid intervals per arm below and above u = 0 (2 6: 9 angles)")
+    parser.add_argument("--grid", nargs=2, type=int, default=None, metavar=("BELOW", "ABOVE"),
+                        help="grid intervals per arm below and above u = 0 (default 2 6 on the "
+                             "coarse mesh: 9 angles, 14-15 deg apart; 2 5 on the others: 8 angles)")
     parser.add_argument("--azimuths", type=int, default=72,
                         help="azimuths per horizontal section (72: every 5 deg)")
     parser.add_argument("--random", type=int, default=16,

@@ -127,7 +127,7 @@ def fem(tmp_path_factory):
     mp.setenv("SOFTTRIPOD_CACHE", str(tmp_path_factory.getbasetemp() / "meshes"))
     try:
         tripod = Tripod(level="coarse")
-        solver = ws.StaticSolver(tripod, step_rad=0.4)
+        solver = ws.StaticSolver(tripod)
         yield solver, ws.sample_static_map(tripod, ws.range_grid(1, 3), solver=solver)
     finally:
         mp.undo()

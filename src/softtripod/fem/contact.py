@@ -48,7 +48,7 @@ from ..errors import ShapeError
 
 __all__ = ["SERVO_BODY_BOXES_MM", "SERVO_ARM_BOXES_MM", "CLAMP_JAWS_BOX_MM", "BASE_TOP_Y_MM",
            "box_signed_distance", "servo_frame", "SiliconeSurface", "Clearance", "clearance",
-           "volume_ratios", "CONTACT_MARGIN_MM", "ContactFreeRange", "contact_free_range"]
+           "volume_ratios", "CONTACT_MARGIN_MM", "CONTACT_FREE_RANGE_RAD", "ContactFreeRange", "contact_free_range"]
 
 #: The SG90 body (from SOFA's ``SG90_servomotor.stl``) in the servo's frame, as boxes
 #: ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)), mm.
@@ -253,6 +253,11 @@ def volume_ratios(tripod, x) -> np.ndarray:
 #: Clearance kept from the servo bodies, the arms and the base in the contact-free range, mm
 #: (covers the boxes' 0.6 mm fit of the STL and the straight edges of linear elements).
 CONTACT_MARGIN_MM = 1.0
+#: The contact-free servo range, rad from the rest pose, for the three arms alike
+#: (:func:`contact_free_range` with :data:`CONTACT_MARGIN_MM`; docs/fem.md, "Contact"):
+#: the lower end of the medium mesh (the coarse mesh's is lower, -26.4 deg) and the upper end of
+#: the coarse mesh (the medium mesh's is higher), rounded inwards to whole servo degrees.
+CONTACT_FREE_RANGE_RAD = (-0.4603, 1.3906)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,7 +9,8 @@ How it is computed:
 
 1. :func:`sample_static_map` solves the equilibrium on a tensor grid of the range box (by default
    9 angles per arm: 0 and the two limits on it, about 14-15 deg apart), each solve warm-started
-   from the nearest pose already solved (:class:`StaticSolver`), and interpolates the grid with a
+   from the nearest pose already solved in steps of at most 0.1 rad (:class:`StaticSolver`), and
+   interpolates the grid with a
    tensor-product cubic spline (:class:`StaticMap`). The grid holds the corners, the edges and the
    faces of the box, so the same poses serve the contact check (:mod:`softtripod.fem.contact`).
 2. Everything else works on the spline: the distance of a target to the reachable set is a
@@ -34,6 +35,7 @@ import numpy as np
 from .._validation import as_array, as_vector, check_positive
 from ..errors import ConfigError, ShapeError, SimulationDiverged
 from ..model.angles import U_MAX_RAD, U_MIN_RAD
+from .tripod import CONTINUATION_RAD
 
 __all__ = ["RANGE_RAD", "REACH_TOLERANCE_MM", "StaticSolver", "StaticMap", "range_grid",
            "sample_static_map", "equal_angle_curve", "reach_distance", "TargetCheck",
@@ -44,8 +46,11 @@ __all__ = ["RANGE_RAD", "REACH_TOLERANCE_MM", "StaticSolver", "StaticMap", "rang
 RANGE_RAD = (U_MIN_RAD, U_MAX_RAD)
 #: A target closer than this to the map's reachable set counts as reachable, mm.
 REACH_TOLERANCE_MM = 1e-3
-#: Largest angle step of one warm-started solve of :class:`StaticSolver`, rad (about 8.6 deg).
-_STEP_RAD = 0.15
+#: Largest angle step of one warm-started solve of :class:`StaticSolver`, rad: that of
+#: :meth:`Tripod.static_pose` (0.1 rad, 5.7 deg). Larger jumps can land on a second, spurious
+#: equilibrium: on the medium mesh, 0.4 rad jumps near the top of the range (two or three arms
+#: above 60 deg) gave poses up to 22 mm away from the one every small-step path reaches.
+_STEP_RAD = CONTINUATION_RAD
 
 
 def _check_range(range_rad, owner: str) -> tuple[float, float]:
@@ -71,8 +76,9 @@ class StaticSolver:
 
     Notes
     -----
-    The equilibrium of the working pose is unique over the range (the legs are stretched), so the
-    result does not depend on the path; the warm start only saves Newton iterations.
+    Every path of small steps reaches the same equilibrium (checked along five different paths to
+    a pose with one arm at 73 deg, on the coarse and medium meshes); the warm start only saves
+    Newton iterations. Steps much larger than ``step_rad`` are not safe (see ``_STEP_RAD``).
     """
 
     def __init__(self, tripod, model=None, step_rad: float = _STEP_RAD):
