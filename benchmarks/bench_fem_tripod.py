@@ -186,8 +186,9 @@ def run_convergence(args) -> None:
           "speed (within the first 10 ms), sampled every 10 ms for 0.5 s, coarse mesh")
     print("change = max_t |P_dt(t) - P_dt/2(t)| / max_t |P_dt/2(t) - P(0)|\n")
     dts = [0.01, 0.005, 0.0025, 0.00125, 0.000625]
-    cases = [(step, damping, integrator) for step in STEPS_DEG for damping in (0.01, 0.002)
-             for integrator in ("implicit-euler", "newmark")]
+    cases = [] if args.skip_time_step else [
+        (step, damping, integrator) for step in STEPS_DEG for damping in (0.01, 0.002)
+        for integrator in ("implicit-euler", "newmark")]
     for step, damping, integrator in cases:
         if args.quick and (damping != 0.01 or integrator != "implicit-euler"):
             continue
@@ -239,6 +240,8 @@ def main(argv=None) -> int:
                         help="with --convergence: only the default damping and integrator")
     parser.add_argument("--skip-mesh", action="store_true",
                         help="with --convergence: only the time-step study")
+    parser.add_argument("--skip-time-step", action="store_true",
+                        help="with --convergence: only the mesh study")
     parser.add_argument("--levels", nargs="+", default=["coarse", "medium", "fine"],
                         help="meshes of the speed benchmark and of the mesh study")
     parser.add_argument("--law", choices=("neo-hookean", "corotational"), default="neo-hookean",
