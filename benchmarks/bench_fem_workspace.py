@@ -9,8 +9,8 @@ about the axis and about the rest point's vertical, the paper's references about
 point (tracking, the three zones 10 mm out, the +-10 mm steps on y) on the full range and on the
 contact-free one, the clearance of the silicone from the servo bodies, arms and base over every
 grid and random pose, and the contact-free range (:mod:`softtripod.fem.contact`). Prints the
-tables of docs/fem.md ("Workspace", "Contact"), writes ``workspace_<mesh>.json`` (the numbers)
-and the figures ``workspace_plan.png``, ``workspace_vertical.png`` and ``workspace_tracking.png``
+tables of docs/fem.md ("Workspace", "Contact"), writes ``workspace_<mesh>.json`` (the numbers),
+``workspace_map_<mesh>.npz`` (the map, :meth:`StaticMap.load`) and the figures ``workspace_plan.png``, ``workspace_vertical.png`` and ``workspace_tracking.png``
 to ``--out``. Angles are u, rad from the kit's rest pose (printed in degrees; positive lifts P).
 """
 
@@ -69,6 +69,7 @@ def run_mesh(level: str, args) -> dict:
 
     grid = ws.range_grid(*(args.grid or ((2, 6) if level == "coarse" else (2, 5))))
     smap = ws.sample_static_map(tripod, grid, observe=observe, solver=solver)
+    smap.save(args.out / f"workspace_map_{level}.npz")
     t_map = time.perf_counter() - t_start
     P0 = smap.P0
     print(f"\n== {level} mesh ({tripod.n_nodes} nodes): map of {grid.size}^3 poses in {t_map:.0f} s; "
@@ -83,7 +84,10 @@ def run_mesh(level: str, args) -> dict:
         errors.append(float(np.linalg.norm(smap.P(u) - tripod.top_point(x))))
         observe(u, x)
     print(f"spline vs FEM at {len(errors)} random poses: max {max(errors):.3f} mm, "
-          f"median {np.median(errors):.3f} mm")
+          f"median {np.median(errors):.3f} mm; worst at u = "
+          f"{np.round(_deg(random_u[int(np.argmax(errors))]), 1)} deg")
+    print(f"poses solved from the rest pose (the walk from the nearest one failed): "
+          f"{[np.round(_deg(v), 1).tolist() for v in solver.fallbacks]}")
 
     # vertical range on the axis
     u_eq = np.linspace(U_MIN_RAD, U_MAX_RAD, 25)
@@ -198,6 +202,7 @@ def run_mesh(level: str, args) -> dict:
                                        "base": free.check.base_mm},
                              "min_volume_ratio": free.min_volume_ratio},
             "contact_worst": worst, "n_contact_poses": len(poses),
+            "fallbacks_deg": [_deg(v).tolist() for v in solver.fallbacks],
             "map_s": t_map, "duration_s": duration}
 
 

@@ -307,13 +307,14 @@ def contact_free_range(solver, margin_mm: float = CONTACT_MARGIN_MM, range_rad=N
                        tol_rad: float = math.radians(0.5), n_others: int = 5) -> ContactFreeRange:
     """Narrow the servo range to where the silicone keeps clear of the rigid parts.
 
-    The lower end is the lowest angle a such that, with one arm at a and the other two anywhere
-    on ``n_others`` angles from a to the upper limit, the free surface keeps ``margin_mm`` from
-    the servo bodies, the arms and the base and does not enter the clamp jaws; the upper end
-    likewise with one arm at b and the others from the lower end to b. Both by bisection (to
+    The upper end is the highest angle b such that, with one arm at b and the other two anywhere
+    on ``n_others`` angles from 0 to b, the free surface keeps ``margin_mm`` from the servo
+    bodies, the arms and the base and does not enter the clamp jaws; the lower end then likewise
+    the lowest a with one arm at a and the others from a to the upper end. Both by bisection (to
     ``tol_rad``) from the full range, assuming the clearance grows towards the rest pose; arm 1
     stands for the three (the kit is three-fold symmetric). The result is then checked on the 27
-    poses of its 3 x 3 x 3 grid.
+    poses of its 3 x 3 x 3 grid (:attr:`ContactFreeRange.check`; the assumptions hold if its
+    clearances keep the margin).
 
     Parameters
     ----------
@@ -371,8 +372,8 @@ def contact_free_range(solver, margin_mm: float = CONTACT_MARGIN_MM, range_rad=N
                 bad, reason = mid, _binding(c, margin_mm)
         return good, reason
 
-    lower, lower_reason = bisect(0.0, lo, lambda a: list(np.linspace(a, hi, n_others)))
-    upper, upper_reason = bisect(0.0, hi, lambda b: list(np.linspace(lower, b, n_others)))
+    upper, upper_reason = bisect(0.0, hi, lambda b: list(np.linspace(0.0, b, n_others)))
+    lower, lower_reason = bisect(0.0, lo, lambda a: list(np.linspace(a, upper, n_others)))
     grid = (lower, 0.5 * (lower + upper), upper)
     cs, ratio = [], np.inf
     for a in grid:

@@ -87,6 +87,9 @@ class StaticSolver:
         self.step_rad = check_positive(step_rad, "step_rad", "StaticSolver")
         self._u: list[np.ndarray] = [np.zeros(3)]
         self._x: list[np.ndarray] = [tripod.assembled_pose()]
+        #: Angles (rad) where the walk from the nearest solved pose failed and the pose was solved
+        #: from the rest pose instead (see :meth:`solve`).
+        self.fallbacks: list[np.ndarray] = []
 
     def solve(self, u) -> np.ndarray:
         """Node positions (N, 3), mm, of the static equilibrium at servo angles ``u`` (rad, (3,)).
@@ -96,19 +99,33 @@ class StaticSolver:
         u : array_like, shape (3,)
             Servo angles, rad from the rest pose.
 
+        Where Newton fails on the way from the nearest solved pose even with the step halved 6
+        times (a fold of that path), the pose is solved from the rest pose along the straight
+        line instead (:meth:`Tripod.static_pose`) and ``u`` is added to :attr:`fallbacks`.
+
         Raises
         ------
         SimulationDiverged
-            Newton found no equilibrium even with the step halved 6 times.
+            Both ways failed.
         """
-        from .integrators import static_equilibrium
         u = as_vector(u, "u", "StaticSolver.solve", size=3)
         U = np.array(self._u)
         k = int(np.argmin(np.abs(U - u).max(axis=1)))
-        u_from, x = self._u[k], self._x[k]
+        try:
+            x = self._walk(self._u[k], self._x[k], u)
+        except SimulationDiverged:
+            # a fold of the path from that pose: solve from the rest pose as Tripod.static_pose
+            x = self.tripod.static_pose(u, self.model, increment_rad=self.step_rad)
+            self.fallbacks.append(u.copy())
+        self._u.append(u.copy())
+        self._x.append(x)
+        return x.copy()
+
+    def _walk(self, u_from: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        from .integrators import static_equilibrium
         span = float(np.abs(u - u_from).max())
         if span == 0.0:
-            return x.copy()
+            return x
         t = self.tripod
         full = min(1.0, self.step_rad / span)
         ds, s = full, 0.0
@@ -124,9 +141,7 @@ class StaticSolver:
                 continue
             x, s = x_new, target
             ds = min(full, 2.0 * ds)
-        self._u.append(u.copy())
-        self._x.append(x)
-        return x.copy()
+        return x
 
     def P(self, u) -> np.ndarray:
         """P (mm, (3,)) at the static equilibrium under servo angles ``u`` (rad, (3,)).
