@@ -1,17 +1,19 @@
 """The FEM tripod's static workspace, the paper's references against it, and its contact-free range.
 
-    python benchmarks/bench_fem_workspace.py --mesh coarse medium --out docs/figures
+    python benchmarks/bench_fem_workspace.py --mesh coarse medium --out docs/figures --data /tmp/ws
 
 For each mesh: the static map of P over SOFA's real-robot range (:mod:`softtripod.fem.workspace`,
-a 9 x 9 x 9 grid of equilibria and its cubic spline, checked against fresh solves at random
+a grid of 9^3 (coarse) or 8^3 equilibria and its cubic spline, checked against fresh solves at random
 poses), the vertical range under equal angles, the largest horizontal circle at five heights
 about the axis and about the rest point's vertical, the paper's references about the working
 point (tracking, the three zones 10 mm out, the +-10 mm steps on y) on the full range and on the
 contact-free one, the clearance of the silicone from the servo bodies, arms and base over every
 grid and random pose, and the contact-free range (:mod:`softtripod.fem.contact`). Prints the
-tables of docs/fem.md ("Workspace", "Contact"), writes ``workspace_<mesh>.json`` (the numbers),
-``workspace_map_<mesh>.npz`` (the map, :meth:`StaticMap.load`) and the figures ``workspace_plan.png``, ``workspace_vertical.png`` and ``workspace_tracking.png``
-to ``--out``. Angles are u, rad from the kit's rest pose (printed in degrees; positive lifts P).
+tables of docs/fem.md ("Workspace", "Contact"), writes the figures ``workspace_plan.png``,
+``workspace_vertical.png`` and ``workspace_tracking.png`` to ``--out`` and the numbers
+(``workspace_<mesh>.json``) and maps (``workspace_map_<mesh>.npz``, ``StaticMap.load``) to
+``--data``. Measured duration (2 shared cores): 3.7 min for the coarse mesh, 17 min for the
+medium one. Angles are u, rad from the kit's rest pose (printed in degrees; positive lifts P).
 """
 
 from __future__ import annotations
@@ -69,7 +71,7 @@ def run_mesh(level: str, args) -> dict:
 
     grid = ws.range_grid(*(args.grid or ((2, 6) if level == "coarse" else (2, 5))))
     smap = ws.sample_static_map(tripod, grid, observe=observe, solver=solver)
-    smap.save(args.out / f"workspace_map_{level}.npz")
+    smap.save(args.data / f"workspace_map_{level}.npz")
     t_map = time.perf_counter() - t_start
     P0 = smap.P0
     print(f"\n== {level} mesh ({tripod.n_nodes} nodes): map of {grid.size}^3 poses in {t_map:.0f} s; "
@@ -98,8 +100,9 @@ def run_mesh(level: str, args) -> dict:
 
     # contact-free range (before the sections, which also use it)
     free = contact.contact_free_range(solver)
-    free_range = (free.lower_rad, free.upper_rad)
-    P_free = ws.equal_angle_curve(solver, list(free_range))
+    # the targets and circles use the recommended range (the same for every mesh)
+    free_range = contact.CONTACT_FREE_RANGE_RAD
+    P_free = ws.equal_angle_curve(solver, [free.lower_rad, free.upper_rad])
     print(f"contact-free range: u {free.lower_rad:+.4f} .. {free.upper_rad:+.4f} rad "
           f"({_deg(free.lower_rad):+.2f} .. {_deg(free.upper_rad):+.2f} deg, servo degrees "
           f"{servo_deg_from_u(free.lower_rad):.0f} .. {servo_deg_from_u(free.upper_rad):.0f}), "
@@ -151,7 +154,7 @@ def run_mesh(level: str, args) -> dict:
     printed = np.column_stack([10 * np.sin(0.5 * t) - 10, 10 * np.cos(0.6 * t) + 20,
                                10 * np.sin(0.8 * t) + 10])
     targets = {}
-    for rng_name, rr in (("full", None), ("contact-free", free_range)):
+    for rng_name, rr in (("full", None), ("contact-free", free_range)):  # recommended range
         zones = ws.check_targets(smap, ws.zone_targets(P0), rr)
         steps = ws.check_targets(smap, ws.step_targets(P0), rr)
         tr = ws.check_targets(smap, track, rr)
@@ -244,10 +247,10 @@ def plot(results: list[dict], out: Path) -> None:
         u = _deg(res["equal_u_rad"])
         P = np.array(res["equal_P_mm"])
         ax.plot(u, P[:, 1], style, color="C0", label=f"{res['level']}: P_y")
-        lo, hi = _deg([res["contact_free"]["lower_rad"], res["contact_free"]["upper_rad"]])
+        lo, hi = _deg(contact.CONTACT_FREE_RANGE_RAD)
         ax.axvspan(lo, hi, color="C2", alpha=0.08)
         ax.axvline(lo, color="C2", ls=style, lw=0.8)
-        ax.axvline(hi, color="C2", ls=style, lw=0.8, label=f"{res['level']}: contact-free range")
+        ax.axvline(hi, color="C2", ls=style, lw=0.8, label="recommended contact-free range")
         P0y = res["P0_mm"][1]
         ax.axhline(P0y + 10, color="C3", ls=style, lw=0.8)
         ax.axhline(P0y - 10, color="C3", ls=style, lw=0.8, label=f"{res['level']}: P0_y +- 10 mm")
@@ -302,14 +305,18 @@ def main(argv=None) -> int:
                         help="azimuths per horizontal section (72: every 5 deg)")
     parser.add_argument("--random", type=int, default=16,
                         help="random poses for the spline check and the contact sample (16)")
+    parser.add_argument("--data", type=Path, default=None,
+                        help="folder of the JSON numbers and the maps (default: --out)")
     parser.add_argument("--plot-only", action="store_true",
-                        help="redraw the figures and the table from the JSON files in --out")
+                        help="redraw the figures and the table from the JSON files in --data")
     args = parser.parse_args(argv)
+    args.data = args.out if args.data is None else args.data
     args.out.mkdir(parents=True, exist_ok=True)
+    args.data.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results = []
     for level in args.mesh:
-        path = args.out / f"workspace_{level}.json"
+        path = args.data / f"workspace_{level}.json"
         if args.plot_only:
             results.append(json.loads(path.read_text()))
             continue

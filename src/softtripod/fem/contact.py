@@ -45,6 +45,7 @@ import numpy as np
 
 from .._validation import as_array, as_vector
 from ..errors import ShapeError
+from ..model.angles import u_from_servo_deg
 
 __all__ = ["SERVO_BODY_BOXES_MM", "SERVO_ARM_BOXES_MM", "CLAMP_JAWS_BOX_MM", "BASE_TOP_Y_MM",
            "box_signed_distance", "servo_frame", "SiliconeSurface", "Clearance", "clearance",
@@ -253,11 +254,12 @@ def volume_ratios(tripod, x) -> np.ndarray:
 #: Clearance kept from the servo bodies, the arms and the base in the contact-free range, mm
 #: (covers the boxes' 0.6 mm fit of the STL and the straight edges of linear elements).
 CONTACT_MARGIN_MM = 1.0
-#: The contact-free servo range, rad from the rest pose, for the three arms alike
-#: (:func:`contact_free_range` with :data:`CONTACT_MARGIN_MM`; docs/fem.md, "Contact"):
-#: the lower end of the medium mesh (the coarse mesh's is lower, -26.4 deg) and the upper end of
-#: the coarse mesh (the medium mesh's is higher), rounded inwards to whole servo degrees.
-CONTACT_FREE_RANGE_RAD = (-0.4603, 1.3906)
+#: The recommended contact-free servo range, rad from the rest pose, for the three arms alike
+#: (docs/fem.md, "Contact"): servo degrees 78..172 (u -15.26..+78.74 deg), inside the lower end
+#: found on the medium mesh (-16.0 deg; the coarse mesh's is -26.4) and the upper end found on the
+#: coarse mesh (+79.7 deg, the legs folding into the jaws; the medium mesh's is higher), with
+#: :data:`CONTACT_MARGIN_MM`.
+CONTACT_FREE_RANGE_RAD = tuple(float(v) for v in u_from_servo_deg([78, 172]))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -304,7 +306,7 @@ def _binding(c: Clearance, margin: float) -> str:
 
 
 def contact_free_range(solver, margin_mm: float = CONTACT_MARGIN_MM, range_rad=None,
-                       tol_rad: float = math.radians(0.5), n_others: int = 5) -> ContactFreeRange:
+                       tol_rad: float = math.radians(0.5), n_others: int = 3) -> ContactFreeRange:
     """Narrow the servo range to where the silicone keeps clear of the rigid parts.
 
     The upper end is the highest angle b such that, with one arm at b and the other two anywhere
@@ -312,14 +314,16 @@ def contact_free_range(solver, margin_mm: float = CONTACT_MARGIN_MM, range_rad=N
     bodies, the arms and the base and does not enter the clamp jaws; the lower end then likewise
     the lowest a with one arm at a and the others from a to the upper end. Both by bisection (to
     ``tol_rad``) from the full range, assuming the clearance grows towards the rest pose; arm 1
-    stands for the three (the kit is three-fold symmetric). The result is then checked on the 27
+    stands for the three (the kit is three-fold symmetric, but not mirror-symmetric: the other
+    two arms take every ordered pair of angles). The result is then checked on the 27
     poses of its 3 x 3 x 3 grid (:attr:`ContactFreeRange.check`; the assumptions hold if its
     clearances keep the margin).
 
     Parameters
     ----------
     solver : softtripod.fem.workspace.StaticSolver
-        Static equilibria of the tripod.
+        Its tripod and model; every pose is solved from the rest pose along the straight line
+        (:meth:`Tripod.static_pose`), the equilibrium the plant's ``reset`` reaches.
     margin_mm : float
         Clearance to keep, mm.
     range_rad : (float, float), optional
@@ -346,12 +350,18 @@ def contact_free_range(solver, margin_mm: float = CONTACT_MARGIN_MM, range_rad=N
         raise ValueError(f"The 'range_rad' parameter of contact_free_range must contain 0; "
                          f"got {range_rad!r}")
 
+    def pose(u):
+        # from the rest pose along the straight line (Tripod.static_pose), not from the nearest
+        # solved pose: on the medium mesh some long walks end on another equilibrium
+        return tripod.static_pose(u, solver.model)
+
     def worst(first: float, others) -> Clearance:
+        # every ordered pair: the servo parts are not mirror-symmetric about the arm's plane
         cs = []
-        for i, v in enumerate(others):
-            for w in others[i:]:
+        for v in others:
+            for w in others:
                 u = np.array([first, v, w])
-                cs.append(clearance(tripod, solver.solve(u), u, surface))
+                cs.append(clearance(tripod, pose(u), u, surface))
         return _worst(cs)
 
     def ok(c: Clearance) -> bool:
@@ -380,7 +390,7 @@ def contact_free_range(solver, margin_mm: float = CONTACT_MARGIN_MM, range_rad=N
         for b in grid:
             for c in grid:
                 u = np.array([a, b, c])
-                x = solver.solve(u)
+                x = pose(u)
                 cs.append(clearance(tripod, x, u, surface))
                 ratio = min(ratio, float(volume_ratios(tripod, x).min()))
     return ContactFreeRange(lower, upper, float(margin_mm), lower_reason, upper_reason,
