@@ -95,8 +95,8 @@ def _run_kit_against(tmp_path, command_port, data_port):
     log = read_robot_log(tmp_path / "log.csv")
     control = log["event"] == "control"
     assert control.sum() == summary["cycles"] >= 0.8 * 2.5 * 120   # kept up with 120 Hz capture
-    # kit.toml steps from the rest pose to y = 27 mm at t = 1 s: P is on its way down
-    assert log["P_y_mm"][control][-1] < 28.5
+    # kit.toml steps from the rest pose (P_y 32.7 mm) to y = 35 mm at t = 1 s: P is on its way up
+    assert log["P_y_mm"][control][-1] > 34.0
     assert np.all(np.isfinite(log["u_sent_1_rad"][control]))
     return summary
 
@@ -154,8 +154,8 @@ def test_a_third_party_natnet_client_reads_the_emulator_on_fixed_ports():
                 client.shutdown()
     assert len(frames) >= 60
     tripod = next(m for m in frames[-1].marker_sets if m.model_name == "tripod")
-    # the nominal plant rests with P = (0, 30, 0) mm: the markers' centroid, in Motive's metres
-    np.testing.assert_allclose(np.mean(tripod.marker_pos_list, axis=0) * 1000.0, [0, 30, 0],
+    # the nominal plant rests with P = (0, 32.7, 0) mm: the markers' centroid, in Motive's metres
+    np.testing.assert_allclose(np.mean(tripod.marker_pos_list, axis=0) * 1000.0, [0, 32.7, 0],
                                atol=0.5)
     numbers = [f.prefix.frame_number for f in frames]
     assert numbers == sorted(numbers)
