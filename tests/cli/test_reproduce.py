@@ -60,9 +60,9 @@ def test_quick_reproduction_on_the_fem_tripod(tmp_path):
     tuning = json.loads((out / "pid_tuning.json").read_text())
     assert tuning["cost_mm_s2"] <= tuning["initial_cost_mm_s2"]
     # The paper's claims that hold with a margin on the simulated robot in the quick run
-    # (docs/experiments.md: push peak 0.48 mm, mass 0.14 mm, tracking ratio 0.07); the zones also
-    # hold (0.78-0.97 s against 1 s) but settling times that close to their bound move with
-    # round-off, so they are reported, not asserted; the step and the tracking RMS do not hold.
+    # (docs/experiments.md: push peak 0.48 mm, mass 0.14 mm, tracking ratio 0.15); the others (the
+    # step's settling time, the zones and the tracking RMS, whose targets leave the contact-free
+    # reach) are reported, not asserted.
     verdicts = {r.claim.key: r for r in evaluate_claims(metrics)}
     for key in ("push_recovery", "mass_steady_state", "tracking_ratio"):
         assert verdicts[key].holds, f"{key}: measured {verdicts[key].measured}"
