@@ -5,9 +5,9 @@
 
 The static workspace of docs/fem.md is ``benchmarks/bench_fem_workspace.py``.
 
-Angles are in the kit's working direction (positive: arm tip towards the centre, P comes down;
-:mod:`softtripod.model.frame`). Speed: the plant follows a 1 Hz sinusoid of the servo angles
-around the working point (12 +- 6 deg, phase-shifted per servo; P_y about 15 mm, 11-20 mm) in
+Angles u are rad from the assembled kit's rest pose (:mod:`softtripod.model.angles`; positive
+lifts an arm and raises P). Speed: the plant follows a 1 Hz sinusoid of the servo angles about
+the rest pose (0 +- 6 deg, phase-shifted per servo) in
 10 ms control steps, with internal FEM steps of 10 ms and 1 ms, on the coarse, medium and
 fine meshes. Each figure is the median over repetitions of the wall time per 10 ms of simulated
 time, measured with ``time.perf_counter_ns``; the real-time factor is 10 ms divided by it. The
@@ -43,7 +43,7 @@ from softtripod.simulation.fem_plant import FemPlantConfig, FemTripodPlant  # no
 SOFA_MS_PER_10MS = 18.5
 CONTROL_DT_S = 0.01
 #: The working point, deg on all arms (the condensation's default operating point).
-WORKING_DEG = 12.0
+WORKING_DEG = 0.0
 
 
 def _angles(t: float) -> np.ndarray:
