@@ -25,11 +25,11 @@ constant c = -(A_p P0 + B u0) is one more part of the lumped uncertainty d of (3
 and its natural frequencies bound the FEM's lowest ones from above (Rayleigh-Ritz).
 
 The default operating point is the kit's rest pose u0 = 0 (:data:`DEFAULT_OPERATING_POINT_RAD`,
-:mod:`softtripod.model.angles`), inside the servo range: P_y is 32.69 mm there on the coarse mesh
-(29.61 mm medium). There the static gains are dP_y/du_i = 7.6-7.7 mm/rad and dP_x/du_1 = -13.3
-mm/rad (raising an arm pushes P away from it), the condensed natural frequencies 52.1, 64.8 and
-64.9 Hz against 49.3, 54.1 and 54.2 Hz for the FEM's first modes, and with the default Rayleigh
-damping (0.01 s) the poles -72.3, -72.7, -326 +- 34j, -2283 and -2301 1/s (coarse; docs/fem.md
+:mod:`softtripod.model.angles`), inside the servo range: P_y is 33.10 mm there on the coarse mesh
+(29.86 mm medium). There the static gains are dP_y/du_i = 7.32 mm/rad and dP_x/du_1 = -13.45
+mm/rad (raising an arm pushes P away from it), the condensed natural frequencies 53.0, 65.8 and
+65.8 Hz against 50.0, 54.8 and 54.8 Hz for the FEM's first modes, and with the default Rayleigh
+damping (0.01 s) the poles -73.1 (twice), -302, -366 and -2336 (twice) 1/s (coarse; docs/fem.md
 gives the medium mesh's).
 
 Units: mm, kg, s, rad; A_v in 1/s, A_p in 1/s^2, B in mm/(s^2 rad).
