@@ -255,11 +255,12 @@ def volume_ratios(tripod, x) -> np.ndarray:
 #: (covers the boxes' 0.6 mm fit of the STL and the straight edges of linear elements).
 CONTACT_MARGIN_MM = 1.0
 #: The recommended contact-free servo range, rad from the rest pose, for the three arms alike
-#: (docs/fem.md, "Contact"): servo degrees 78..172 (u -15.26..+78.74 deg), inside the lower end
-#: found on the medium mesh (-16.0 deg; the coarse mesh's is -26.4) and the upper end found on the
-#: coarse mesh (+79.7 deg, the legs folding into the jaws; the medium mesh's is higher), with
+#: (docs/fem.md, "Contact"): servo degrees 76..175 (u -17.26..+81.74 deg), the range
+#: :func:`contact_free_range` finds on the medium mesh (-17.42..+82.31 deg: the legs come down onto
+#: the servos' mounting plates below, and fold into the jaws above), whose legs sag more than the
+#: coarse mesh's (-29.67..+84.28 deg), rounded to the whole servo degrees inside it, with
 #: :data:`CONTACT_MARGIN_MM`.
-CONTACT_FREE_RANGE_RAD = tuple(float(v) for v in u_from_servo_deg([78, 172]))
+CONTACT_FREE_RANGE_RAD = tuple(float(v) for v in u_from_servo_deg([76, 175]))
 
 
 @dataclasses.dataclass(frozen=True)
