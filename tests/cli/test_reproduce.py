@@ -60,7 +60,7 @@ def test_quick_reproduction_on_the_fem_tripod(tmp_path):
     tuning = json.loads((out / "pid_tuning.json").read_text())
     assert tuning["cost_mm_s2"] <= tuning["initial_cost_mm_s2"]
     # The paper's claims that hold with a margin on the simulated robot in the quick run
-    # (docs/experiments.md: push peak 0.48 mm, mass 0.14 mm, tracking ratio 0.15); the others (the
+    # (docs/experiments.md: push peak 0.48 mm, mass 0.14 mm, tracking ratio 0.14); the others (the
     # step's settling time, the zones and the tracking RMS, whose targets leave the contact-free
     # reach) are reported, not asserted.
     verdicts = {r.claim.key: r for r in evaluate_claims(metrics)}
