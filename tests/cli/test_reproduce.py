@@ -68,3 +68,11 @@ def test_quick_reproduction_on_the_fem_tripod(tmp_path):
         assert verdicts[key].holds, f"{key}: measured {verdicts[key].measured}"
     report = (out / "report.md").read_text()
     assert "Identification of the nominal model" in report and "fem-condensed" in report
+    # the zone targets 10 mm out lie outside the contact-free reach (docs/fem.md: 1.87 mm),
+    # the step up inside it
+    section = report.split("The references against the static workspace")[1]
+    rows = {line.split("|")[1].strip(): line.split("|")[2:5] for line in section.splitlines()
+            if line.startswith("| ") and line.split("|")[1].strip() in EXPERIMENTS}
+    assert [c.strip() for c in rows["step_y"][:2]] == ["1", "1"]
+    for zone in ("zone1", "zone2", "zone3"):
+        assert rows[zone][1].strip() == "0" and 1.0 < float(rows[zone][2]) < 3.0

@@ -127,6 +127,23 @@ def _identification_blocks(rep) -> list:
     return blocks
 
 
+def _reach_blocks(rep) -> list:
+    reach = rep.reach
+    if not reach:
+        return []
+    blocks = [("h", 2, "The references against the static workspace")]
+    if "error" in reach:
+        return blocks + [("p", f"Not computed: {reach['error']}")]
+    rows = [[exp, str(r["targets"]), str(r["reachable"]), fmt(r["farthest_out_mm"])]
+            for exp, r in reach.items()]
+    blocks.append(("p", "Each experiment's set-point (or, for the tracking, its samples every 0.1 s after "
+                        "the transient) checked against the FEM tripod's static equilibria within the "
+                        "experiment's servo range (softtripod.fem.workspace, docs/fem.md \"Workspace\"): "
+                        "a target out of reach cannot be held by any controller."))
+    blocks.append(("table", ["experiment", "targets", "statically reachable", "farthest out (mm)"], rows))
+    return blocks
+
+
 def _tuning_blocks(rep) -> list:
     tuning = rep.pid_tuning
     if rep.pid_tuning_failure:
@@ -202,6 +219,7 @@ def report_blocks(rep, figures: dict) -> list:
                             "simulated robot; docs/experiments.md discusses the reasons (servo resolution and "
                             "lag, the quasi-static FEM tripod, the noise-limited estimate of P'', the crude "
                             "identified model)."))
+    blocks += _reach_blocks(rep)
     blocks.append(("h", 2, "Figures (position errors over time, the paper's layout)"))
     for spec in PAPER_FIGURES:
         if spec.stem in figures:

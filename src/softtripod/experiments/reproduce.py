@@ -153,6 +153,8 @@ class Reproduction:
         Total wall-clock time, s.
     pid_tuning_failure : str or None
         Why the PID tuning failed, if it did (the PID then runs with its rule's gains).
+    reach : dict or None
+        :func:`reference_reach` of the experiments (None when their plant is not the FEM tripod).
     """
 
     out_dir: Path
@@ -165,6 +167,7 @@ class Reproduction:
     controller_model_path: Path
     wall_s: float
     pid_tuning_failure: str | None = None
+    reach: dict | None = None
 
 
 def _merge(base: dict, override: dict) -> dict:
@@ -458,6 +461,44 @@ def _with_plant_kind(manifest: Manifest, kind: str) -> Manifest:
     return out
 
 
+def reference_reach(manifest: Manifest, experiments, quick: bool) -> dict | None:
+    """The experiments' references against the FEM tripod's static workspace, within their servo range.
+
+    For each experiment: its reference's final set-point (steps, holds) or its samples every 0.1 s
+    after the metrics' transient (tracking), each checked by
+    :func:`softtripod.fem.workspace.check_targets` on the plant's cached static map
+    (:func:`~softtripod.fem.workspace.cached_static_map`). Returns ``{experiment: {"targets": n,
+    "reachable": m, "farthest_out_mm": d}}``, or None when the experiments' plant is not the FEM
+    tripod (the map is the FEM's).
+    """
+    from ..fem.workspace import cached_static_map, check_targets
+    from .scenario import Scenario
+
+    mode = manifest.mode(quick)
+    first = manifest.experiments[experiments[0]].scenario
+    data = load_toml(manifest.path(first))
+    data["plant"] = _merge(data.get("plant", {}), mode.plant)
+    if data["plant"].get("kind") != "fem":
+        return None
+    smap = cached_static_map(Scenario.from_dict(data, base_dir=manifest.path(first).parent)
+                             .build_plant().tripod)
+    out = {}
+    for exp in experiments:
+        path = manifest.path(manifest.experiments[exp].scenario)
+        sc = Scenario.from_dict(load_toml(path), base_dir=path.parent)
+        ref = sc.reference.build(smap.P0)
+        duration = float(mode.durations_s.get(exp, sc.run.duration_s))
+        if sc.reference.kind == "paper":
+            t = np.arange(float(sc.metrics.transient_s), duration, 0.1)
+        else:
+            t = np.array([duration])
+        targets = ref.evaluate_many(t)[:, 0]
+        checks = check_targets(smap, targets, tuple(sc.servo.range_rad))
+        out[exp] = {"targets": len(checks), "reachable": sum(c.reachable for c in checks),
+                    "farthest_out_mm": max(c.distance_mm for c in checks)}
+    return out
+
+
 def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs: int = 2,
               show_progress: bool = True, experiments=None, force: bool = False,
               plant_kind: str | None = None) -> Reproduction:
@@ -599,8 +640,12 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
                      if ctrl in outcomes[exp]} for exp in chosen}
     with atomic_write(out_dir / "metrics.json") as fh:
         json.dump(metrics, fh, indent=2, allow_nan=False)
+    try:
+        reach = reference_reach(manifest, chosen, quick)
+    except (SofttripodError, ValueError) as exc:
+        reach = {"error": str(exc)}
     result = Reproduction(out_dir, quick, manifest, ident, tuning, outcomes, metrics, Path(str(model_path)),
-                          time.perf_counter() - tic, tuning_failure)
+                          time.perf_counter() - tic, tuning_failure, reach)
     write_paper_report(result)
     return result
 

@@ -38,7 +38,7 @@ from ..model.angles import U_MAX_RAD, U_MIN_RAD
 from .tripod import CONTINUATION_RAD
 
 __all__ = ["RANGE_RAD", "REACH_TOLERANCE_MM", "StaticSolver", "StaticMap", "range_grid",
-           "sample_static_map", "equal_angle_curve", "reach_distance", "TargetCheck",
+           "sample_static_map", "cached_static_map", "equal_angle_curve", "reach_distance", "TargetCheck",
            "check_targets", "horizontal_reach", "largest_circle", "interpolation_error",
            "tracking_reference", "zone_targets", "step_targets"]
 
@@ -328,6 +328,41 @@ def sample_static_map(tripod, grid_rad=None, observe: Callable | None = None,
         if observe is not None:
             observe(u, x)
     return StaticMap(grid, P, getattr(tripod, "level", "custom"))
+
+
+def cached_static_map(tripod, use_cache: bool = True) -> StaticMap:
+    """:func:`sample_static_map` on the default grid, cached on disk beside the meshes.
+
+    Keyed by everything the assembled pose depends on (:mod:`softtripod.fem.assembly`) and the
+    grid; a corrupt entry is sampled again (138 s on the coarse mesh, 2 shared cores).
+
+    Parameters
+    ----------
+    tripod : Tripod
+        The FEM tripod.
+    use_cache : bool
+        Read and write the on-disk cache (:func:`softtripod.fem.meshing.cache_dir`).
+    """
+    import hashlib
+    import os
+
+    from .assembly import _key
+    from .meshing import cache_dir
+    grid = range_grid()
+    digest = hashlib.sha256((_key(tripod) + grid.tobytes().hex()).encode()).hexdigest()[:20]
+    path = cache_dir() / f"tripod-map-{tripod.level}-{digest}.npz"
+    if use_cache and path.exists():
+        try:
+            return StaticMap.load(path)
+        except (OSError, KeyError, ValueError):
+            pass  # sampled again below
+    smap = sample_static_map(tripod, grid)
+    if use_cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
+        smap.save(tmp)
+        tmp.replace(path)
+    return smap
 
 
 def equal_angle_curve(solver: StaticSolver, u_rad) -> np.ndarray:
