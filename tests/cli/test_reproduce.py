@@ -70,7 +70,7 @@ def test_quick_reproduction_on_the_fem_tripod(tmp_path):
     assert "Identification of the nominal model" in report and "fem-condensed" in report
     # the zone targets 10 mm out lie outside the contact-free reach (docs/fem.md: 1.87 mm),
     # the step up inside it
-    section = report.split("The references against the static workspace")[1]
+    section = report.split("The references against the static workspace")[1].split("\n## ")[0]
     rows = {line.split("|")[1].strip(): line.split("|")[2:5] for line in section.splitlines()
             if line.startswith("| ") and line.split("|")[1].strip() in EXPERIMENTS}
     assert [c.strip() for c in rows["step_y"][:2]] == ["1", "1"]
