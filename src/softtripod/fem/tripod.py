@@ -311,7 +311,6 @@ class Tripod:
         SimulationDiverged
             Newton found no equilibrium at some increment, even halved 6 times.
         """
-        from ..errors import SimulationDiverged
         from .integrators import static_equilibrium
         u = self._angles(u)
         increment = check_positive(increment_rad, "increment_rad", "Tripod.static_pose")
@@ -320,18 +319,45 @@ class Tripod:
             model = self.build_model()
         else:
             x = static_equilibrium(model, self.fixed_nodes, self.fixed_positions(np.zeros(3)), x0=x)
-        largest = float(np.max(np.abs(u)))
-        if largest == 0.0:
+        return self.continue_pose(model, np.zeros(3), x, u, increment)
+
+    def continue_pose(self, model, u_from, x, u_to, increment_rad: float = CONTINUATION_RAD) -> np.ndarray:
+        """Static equilibrium at ``u_to`` reached from the equilibrium ``x`` at ``u_from`` (rad).
+
+        The angles move along the straight line in increments of at most ``increment_rad`` (rad),
+        each equilibrium starting from the previous one; an increment Newton cannot take is halved
+        (up to 6 times) and grows back after each success.
+
+        Parameters
+        ----------
+        model : FemModel
+            The model to solve with.
+        u_from, u_to : array_like, shape (3,)
+            Servo angles at the start and the end, rad from the rest pose.
+        x : ndarray, shape (N, 3)
+            Node positions at the start, mm.
+        increment_rad : float
+            Largest angle increment per step, rad.
+
+        Raises
+        ------
+        SimulationDiverged
+            Newton found no equilibrium at some increment, even halved 6 times.
+        """
+        from ..errors import SimulationDiverged
+        from .integrators import static_equilibrium
+        u_from, u_to = self._angles(u_from), self._angles(u_to)
+        span = float(np.max(np.abs(u_to - u_from)))
+        if span == 0.0:
             return x
-        # Fraction s of the way to u; an increment Newton cannot take is halved (up to 6 times)
-        # and grows back after each success.
-        full = min(1.0, increment / largest)
+        full = min(1.0, increment_rad / span)
         ds, s = full, 0.0
         while s < 1.0:
             target = min(1.0, s + ds)
             try:
                 x_new = static_equilibrium(model, self.fixed_nodes,
-                                           self.fixed_positions(u * target), x0=x)
+                                           self.fixed_positions(u_from + (u_to - u_from) * target),
+                                           x0=x)
             except SimulationDiverged:
                 if ds < full / 2 ** 6 * (1.0 + 1e-9):
                     raise

@@ -122,26 +122,7 @@ class StaticSolver:
         return x.copy()
 
     def _walk(self, u_from: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        from .integrators import static_equilibrium
-        span = float(np.abs(u - u_from).max())
-        if span == 0.0:
-            return x
-        t = self.tripod
-        full = min(1.0, self.step_rad / span)
-        ds, s = full, 0.0
-        while s < 1.0:
-            target = min(1.0, s + ds)
-            try:
-                x_new = static_equilibrium(self.model, t.fixed_nodes,
-                                           t.fixed_positions(u_from + (u - u_from) * target), x0=x)
-            except SimulationDiverged:
-                if ds < full / 2 ** 6 * (1.0 + 1e-9):
-                    raise
-                ds *= 0.5
-                continue
-            x, s = x_new, target
-            ds = min(full, 2.0 * ds)
-        return x
+        return self.tripod.continue_pose(self.model, u_from, x, u, self.step_rad)
 
     def P(self, u) -> np.ndarray:
         """P (mm, (3,)) at the static equilibrium under servo angles ``u`` (rad, (3,)).
