@@ -46,7 +46,7 @@ import numpy as np
 from .._validation import as_vector, check_positive
 from ..errors import ConfigError, DataFileError, SimulationDiverged
 from . import reduced_kernels as rk
-from .tripod import CONTINUATION_RAD, Tripod
+from .tripod import CONTINUATION_RAD, Tripod, continuation
 
 __all__ = ["ReductionSettings", "ReducedTripodModel", "pod_basis", "ecsw_weights",
            "REDUCTION_FORMAT"]
@@ -400,9 +400,8 @@ class ReducedTripodModel:
         q = self.q_rest.copy()
         if load is not None:
             q = self.static_solve(np.zeros(3), q, load)
-        largest = float(np.max(np.abs(u)))
-        if largest == 0.0:
-            return q
+        return continuation(lambda v, start: self.static_solve(v, start, load), np.zeros(3), u, q,
+                            increment)
         full = min(1.0, increment / largest)
         ds, s = full, 0.0
         while s < 1.0:

@@ -45,7 +45,7 @@ from ..errors import ConfigError, ShapeError
 from .geometry import TripodGeometry
 from .meshing import MESH_LEVELS, REGION_CLAMP, REGION_TOP_PIECE, TripodMesh, mesh_tripod
 
-__all__ = ["Tripod", "kabsch", "LAWS", "CONTINUATION_RAD"]
+__all__ = ["Tripod", "kabsch", "continuation", "LAWS", "CONTINUATION_RAD"]
 
 #: Constitutive laws accepted by :class:`Tripod`.
 LAWS = ("corotational", "neo-hookean")
@@ -108,6 +108,35 @@ def kabsch(reference, current) -> tuple[np.ndarray, np.ndarray]:
     d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
     R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
     return R, cb - R @ ca
+
+
+def continuation(solve, u_from, u_to, start, increment_rad: float):
+    """Follow static equilibria from ``u_from`` to ``u_to`` (rad, (3,)) in angle increments.
+
+    ``solve(u, start)`` returns the equilibrium at angles ``u`` from the guess ``start`` or raises
+    :class:`~softtripod.errors.SimulationDiverged`. The angles move along the straight line in
+    increments of at most ``increment_rad`` (rad), each solve starting from the previous result;
+    an increment the solver cannot take is halved (up to 6 times) and grows back after each
+    success. Returns the last result (``start`` itself when the two angles are equal).
+    """
+    from ..errors import SimulationDiverged
+    span = float(np.max(np.abs(u_to - u_from)))
+    if span == 0.0:
+        return start
+    full = min(1.0, increment_rad / span)
+    ds, s, x = full, 0.0, start
+    while s < 1.0:
+        target = min(1.0, s + ds)
+        try:
+            x_new = solve(u_from + (u_to - u_from) * target, x)
+        except SimulationDiverged:
+            if ds < full / 2 ** 6 * (1.0 + 1e-9):
+                raise
+            ds *= 0.5
+            continue
+        x, s = x_new, target
+        ds = min(full, 2.0 * ds)
+    return x
 
 
 class Tripod:
@@ -344,12 +373,11 @@ class Tripod:
         SimulationDiverged
             Newton found no equilibrium at some increment, even halved 6 times.
         """
-        from ..errors import SimulationDiverged
         from .integrators import static_equilibrium
-        u_from, u_to = self._angles(u_from), self._angles(u_to)
-        span = float(np.max(np.abs(u_to - u_from)))
-        if span == 0.0:
-            return x
+        return continuation(
+            lambda u, start: static_equilibrium(model, self.fixed_nodes, self.fixed_positions(u),
+                                                x0=start),
+            self._angles(u_from), self._angles(u_to), x, increment_rad)
         full = min(1.0, increment_rad / span)
         ds, s = full, 0.0
         while s < 1.0:
