@@ -106,7 +106,7 @@ def test_a_megapi_that_answers_runs_its_course(tmp_path, scripted_mocap, recordi
     finally:
         board.stop()
     assert summary.stop_reason == "duration" and summary.safe_pose_sent
-    assert summary.cycles > 100 and summary.replies_missing <= 1
+    assert summary.cycles > 100 and summary.replies_missing == 0  # close() waits for the last replies
 
 
 def _robot_config(emulated, tmp_path, **servo):

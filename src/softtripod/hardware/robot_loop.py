@@ -348,7 +348,7 @@ class RobotLoop:
         text = (f"stopped ({s.stop_reason}) after {s.cycles} cycles, {s.duration_s:.2f} s: rate "
                 f"{fig['rate_hz']:.1f} Hz, jitter p99 {fig['jitter_p99_ms']:.2f} ms, compute p99 "
                 f"{fig['compute_p99_us']:.0f} us, final |e| {s.final_error_mm:.2f} mm")
-        if s.safe_pose_sent and s.replies_missing > 1:
+        if s.safe_pose_sent and s.replies_missing:
             # written to a MegaPi that stopped answering: nothing says it arrived
             text += "; safe pose written but not acknowledged by the board"
         elif s.safe_pose_sent:
@@ -360,7 +360,7 @@ class RobotLoop:
                      f"command written: {last}")
         if s.driver_write_failures or s.driver_stalls:
             text += f"; servo writes failed: {s.driver_write_failures}, stalls: {s.driver_stalls}"
-        if s.replies_missing > 1:  # the last command's replies may still be on their way
+        if s.replies_missing:
             text += f"; board replies missing for {s.replies_missing} commands"
         m = s.mocap
         if m.get("packets_rejected") or m.get("frames_rejected"):

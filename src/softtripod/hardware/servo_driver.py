@@ -41,6 +41,9 @@ from ..model.angles import _FLOOR_EPS_DEG
 from .config import ServoDriverConfig
 from .protocols import MEGAPI_ACK
 
+#: How long close() waits for a MegaPi's replies to the safe-pose ramp before it reports them missing, s.
+SAFE_POSE_REPLY_WAIT_S = 0.25
+
 __all__ = ["DriverState", "SerialLinkError", "ServoDriver", "board_from_rad", "whole_board_from_rad",
            "rad_from_board"]
 
@@ -310,7 +313,23 @@ class ServoDriver:
         except (serial.SerialException, OSError) as exc:
             raise self._failed(SerialLinkError(
                 f"servo endpoint {self.config.endpoint!r}: drain failed: {exc}")) from exc
+        self._await_replies(SAFE_POSE_REPLY_WAIT_S)
         return reached
+
+    def _await_replies(self, timeout_s: float) -> None:
+        """MegaPi: read replies until every command written is answered or ``timeout_s`` passes.
+
+        The board answers the last frames of the ramp after they left this side; without the wait
+        a loaded machine reports them missing although the board took them.
+        """
+        if self.config.protocol != "megapi":
+            return
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self._drain_replies()
+            if self.replies_missing == 0 or time.monotonic() >= deadline:
+                return
+            time.sleep(0.002)
 
     def __enter__(self) -> "ServoDriver":
         self.open()
