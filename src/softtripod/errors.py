@@ -10,6 +10,8 @@ __all__ = [
     "ShapeError",
     "NonFiniteError",
     "ConfigError",
+    "ParameterError",
+    "ParameterTypeError",
     "DataFileError",
     "OutputError",
     "ResourceLimitError",
@@ -38,6 +40,14 @@ class NonFiniteError(SofttripodError, ValueError):
 
 class ConfigError(SofttripodError, ValueError):
     """A scenario or configuration file (or dict) is malformed; the message names the key."""
+
+
+class ParameterError(SofttripodError, ValueError):
+    """A function argument or a parameter has a value outside its domain; the message names it."""
+
+
+class ParameterTypeError(SofttripodError, TypeError):
+    """A function argument or a parameter has the wrong type; the message names it."""
 
 
 class DataFileError(SofttripodError, ValueError):
