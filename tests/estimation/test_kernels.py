@@ -36,7 +36,7 @@ def test_exact_scheme_error_map_has_eigenvalues_exp_s_tau():
     for j in range(3):
         start = np.eye(3)[j]
         d.reset([start[0]], derivatives=start[1:, None])
-        d._buf[3] = 0.0  # the held sample: zero signal
+        d.kernel()[1]["prev"] = 0.0  # the held sample: zero signal
         columns.append(d.step([0.0])[:, 0])
     error_map = np.array(columns).T
     want = np.poly(np.exp(tau * np.array([-1.0, -2.0, -3.0]) / eps))
@@ -48,12 +48,9 @@ def test_exact_scheme_error_map_has_eigenvalues_exp_s_tau():
 
 def test_parameters_pair_conjugate_roots():
     gains = np.array([2.0, 2.12, 1.1])
-    prm = pack_parameters(gains, 2 / 3, gain_polynomial_roots(gains))
-    from softtripod.estimation._kernels import _HEAD
-
-    kinds = prm[_HEAD + 9:_HEAD + 12]
-    assert sorted(kinds.tolist()) == [0.0, 1.0, 2.0]
-    assert prm[1] == 1.0  # the last exponent is zero: set-valued sign term
+    prm = pack_parameters(gains, 2 / 3, gain_polynomial_roots(gains), "exact")[0]
+    assert sorted(prm["root_kind"][:3].tolist()) == [0.0, 1.0, 2.0]
+    assert prm["levant"]  # the last exponent is zero: set-valued sign term
 
 
 def test_backward_difference_map_turns_backward_differences_into_derivatives(rng):

@@ -1,19 +1,21 @@
 """Compiled kernels of the homogeneous differentiator family (private).
 
 One sample advances every channel of the state from the previous sample time to the current one.
-The state lives in one buffer ``buf`` of shape (3(n+1) + 1, channels):
+A differentiator owns two records (numpy structured arrays of one element, which numba reads by
+field name):
 
-* rows 0..n: the outputs, i.e. the estimates of y, y', ..., y^(n) at the last sample time: the
-  state itself, except for the implicit scheme, whose outputs are w = M(tau) z (see
-  :func:`backward_difference_map`);
-* row n+1: the previous sample (held over the interval by the explicit schemes);
-* rows n+2..2n+2: scratch for the new state, committed only when every entry is finite, so that a
-  failed step leaves the state untouched;
-* rows 2n+3..3n+3: the state z_0..z_n.
+* the parameters (:data:`PARAMETERS`, from :func:`pack_parameters`): scheme, size n + 1, the
+  homogeneity, the gains, the gain polynomial's roots and the two maps at tau = 1. Fields hold
+  ``MAX_SIZE`` entries; the first ``size`` are used. Never written by a kernel.
+* the state (:func:`state_dtype`, from :func:`new_state`): ``w`` the outputs (estimates of y, y',
+  ..., y^(n) at the last sample time: the state itself, except for the implicit scheme, whose
+  outputs are M(tau) z, see :func:`backward_difference_map`), ``z`` the state, ``prev`` the
+  previous sample (held over the interval by the explicit schemes), ``new`` the next state
+  (committed only when every entry is finite, so that a failed step leaves the state untouched),
+  ``work`` the scratch of the Taylor and exact schemes, and ``t`` the last sample time (s).
 
-All parameters travel in one float array ``prm`` (see :func:`pack_parameters`), so that a call
-from Python passes three arrays and two scalars (numba's dispatch cost grows with the number of
-arguments). The maths is documented in ``docs/estimation.md``.
+:func:`advance` dispatches to one kernel per scheme (:func:`euler_step`, :func:`taylor_step`,
+:func:`exact_step`, :func:`implicit_step`). The maths is documented in ``docs/estimation.md``.
 """
 
 from __future__ import annotations
@@ -23,27 +25,35 @@ import functools
 import numpy as np
 from numba import njit
 
-__all__ = ["SCHEME_CODES", "pack_parameters", "ackermann_basis", "backward_difference_map",
-           "buffer_rows", "advance", "advance_many",
+from ..errors import ParameterError
+
+__all__ = ["SCHEME_CODES", "MAX_SIZE", "PARAMETERS", "pack_parameters", "state_dtype", "new_state",
+           "ackermann_basis", "backward_difference_map", "advance", "advance_many",
            "STATUS_OK", "STATUS_NONFINITE_INPUT", "STATUS_DIVERGED"]
 
 SCHEME_CODES = {"euler": 0, "taylor": 1, "exact": 2, "implicit": 3}
+EULER, TAYLOR, EXACT, IMPLICIT = 0, 1, 2, 3
 STATUS_OK = 0
 STATUS_NONFINITE_INPUT = 1
 STATUS_DIVERGED = 2
+#: Largest number of states n + 1 (order 8).
+MAX_SIZE = 9
 
-# Layout of prm (N = n + 1 states):
-#   0: 1 - alpha            1: is_levant (last exponent is zero: set-valued sign term)
-#   2: N                    3: offset of the scratch area
-#   4: min_j -Re r_j (slowest decay of the gain polynomial's roots)
-#   [5, 5+N): gains k_i
-#   [5+N, 5+2N): Re of the gain polynomial's roots, ordered for real factorisation
-#   [5+2N, 5+3N): Im of the roots (> 0 for the first of a conjugate pair)
-#   [5+3N, 5+4N): factor kind: 2 = first of a conjugate pair, 1 = real root, 0 = second of a pair
-#   [5+4N, 5+4N+(N+1)N): Ackermann basis V[m, i] at tau = 1 (row-major)
-#   next N*N: backward-difference output map M at tau = 1 (row-major)
-#   scratch: 2(N+1) floats (polynomial coefficients and tau^j / j!)
-_HEAD = 5
+#: Parameter record of a differentiator.
+PARAMETERS = np.dtype([
+    ("scheme", np.int64),            # SCHEME_CODES
+    ("size", np.int64),              # n + 1
+    ("deficit", np.float64),         # 1 - alpha
+    ("levant", np.bool_),            # the last exponent is zero: set-valued sign term
+    ("min_decay", np.float64),       # min_j -Re r_j, the slowest decay of the gain polynomial's roots
+    ("gains", np.float64, MAX_SIZE),            # k_i
+    ("root_re", np.float64, MAX_SIZE),          # roots ordered for real factorisation
+    ("root_im", np.float64, MAX_SIZE),          # > 0 for the first of a conjugate pair
+    ("root_kind", np.float64, MAX_SIZE),        # 2 first of a pair, 1 real, 0 second of a pair
+    ("basis", np.float64, (MAX_SIZE + 1, MAX_SIZE)),   # Ackermann basis V[m, i] at tau = 1
+    ("bd_map", np.float64, (MAX_SIZE, MAX_SIZE)),      # backward-difference map M at tau = 1
+], align=True)
+
 # Errors below this are treated as zero: |sigma| omega^(i+1) would overflow on the way to
 # |sigma|^gamma_i (for Levant omega^(n+1) = 1/|sigma|), and the injection is zero there anyway
 # (or the sign term, which sign(0) = 0 drops).
@@ -111,13 +121,25 @@ def _unit_maps(order: int) -> np.ndarray:
     return maps
 
 
-def buffer_rows(order: int) -> int:
-    """Rows of the state buffer for ``order``: state, held sample, scratch and outputs."""
-    return 3 * (order + 1) + 1
+def state_dtype(size: int, channels: int) -> np.dtype:
+    """State record of a differentiator with ``size`` = n + 1 states and ``channels`` channels."""
+    return _state_dtype(int(size), int(channels))
 
 
-def pack_parameters(gains: np.ndarray, alpha: float, roots: np.ndarray) -> np.ndarray:
-    """Bundle the gains, the homogeneity and the gain polynomial's roots for the kernels."""
+@functools.lru_cache(maxsize=None)
+def _state_dtype(size: int, channels: int) -> np.dtype:
+    return np.dtype([("w", np.float64, (size, channels)), ("z", np.float64, (size, channels)),
+                     ("new", np.float64, (size, channels)), ("prev", np.float64, channels),
+                     ("work", np.float64, 2 * (size + 1)), ("t", np.float64)], align=True)
+
+
+def new_state(size: int, channels: int) -> np.ndarray:
+    """A zeroed state record (array of one element) of :func:`state_dtype`."""
+    return np.zeros(1, state_dtype(size, channels))
+
+
+def pack_parameters(gains: np.ndarray, alpha: float, roots: np.ndarray, scheme: str) -> np.ndarray:
+    """The parameter record (:data:`PARAMETERS`, array of one element) of a differentiator."""
     size = gains.size
     tol = 1e-12 * max(1.0, float(np.max(np.abs(roots))))
     real = sorted((r for r in roots if abs(r.imag) <= tol), key=lambda r: r.real)
@@ -132,12 +154,21 @@ def pack_parameters(gains: np.ndarray, alpha: float, roots: np.ndarray) -> np.nd
         im.append(0.0)
         kind.append(1.0)
     if len(re) != size:
-        raise ValueError("the gain polynomial's roots do not pair into conjugates")
-    basis = _unit_maps(size - 1)
-    head = np.array([1.0 - alpha, 1.0 if abs(1.0 - size * (1.0 - alpha)) < 1e-12 else 0.0,
-                     float(size), 0.0, float(np.min(-roots.real))])
-    prm = np.concatenate((head, gains, re, im, kind, basis, np.zeros(2 * (size + 1))))
-    prm[3] = prm.size - 2 * (size + 1)
+        raise ParameterError("the gain polynomial's roots do not pair into conjugates")
+    prm = np.zeros(1, PARAMETERS)
+    p = prm[0]
+    p["scheme"] = SCHEME_CODES[scheme]
+    p["size"] = size
+    p["deficit"] = 1.0 - alpha
+    p["levant"] = abs(1.0 - size * (1.0 - alpha)) < 1e-12
+    p["min_decay"] = float(np.min(-roots.real))
+    p["gains"][:size] = gains
+    p["root_re"][:size] = re
+    p["root_im"][:size] = im
+    p["root_kind"][:size] = kind
+    maps = _unit_maps(size - 1)
+    p["basis"][:size + 1, :size] = maps[:(size + 1) * size].reshape(size + 1, size)
+    p["bd_map"][:size, :size] = maps[(size + 1) * size:].reshape(size, size)
     return prm
 
 
@@ -149,16 +180,8 @@ def _pow_scale(sigma, deficit):
     return abs(sigma) ** (-deficit)
 
 
-@njit(cache=True, inline="always")
-def _taylor_coefficients(prm, work, size, tau):
-    coef = 1.0
-    for j in range(size):
-        prm[work + size + 1 + j] = coef
-        coef *= tau / (j + 1)
-
-
 @njit(cache=True)
-def _solve_levant_polynomial(r, tau, prm, size):
+def _solve_levant_polynomial(r, tau, gains, size):
     """x > 0 with x + sum_(i<n) c_i x^((n-i)/(n+1)) = r, through u = x^(1/(n+1)).
 
     p(u) = u^(n+1) + sum_i c_i u^(n-i) - r is increasing and convex on u > 0: Newton started
@@ -167,7 +190,7 @@ def _solve_levant_polynomial(r, tau, prm, size):
     n = size - 1
     u = r ** (1.0 / size)
     for i in range(n):
-        bound = (r / (tau ** (i + 1) * prm[_HEAD + i])) ** (1.0 / (n - i))
+        bound = (r / (tau ** (i + 1) * gains[i])) ** (1.0 / (n - i))
         if bound < u:
             u = bound
     for _ in range(100):
@@ -175,7 +198,7 @@ def _solve_levant_polynomial(r, tau, prm, size):
         dp = 0.0
         for i in range(n):
             dp = dp * u + p
-            p = p * u + tau ** (i + 1) * prm[_HEAD + i]
+            p = p * u + tau ** (i + 1) * gains[i]
         # p, dp now hold u^n + c_0 u^(n-1) + ... + c_(n-1) and its derivative; one more Horner step
         dp = dp * u + p
         p = p * u - r
@@ -189,14 +212,14 @@ def _solve_levant_polynomial(r, tau, prm, size):
 
 
 @njit(cache=True)
-def _solve_implicit(s, tau, prm, size, deficit, levant):
+def _solve_implicit(s, tau, gains, size, deficit, levant):
     """sigma solving sigma + sum_i tau^(i+1) k_i ceil(sigma)^gamma_i = s (set-valued sign term).
 
     Returns (sigma, sign_value): sign_value is the selection of Sign(sigma) used by the last row
     when the differentiator is Levant's (it lies in [-1, 1] when sigma = 0).
     """
     last = size - 1
-    c_last = tau ** size * prm[_HEAD + last]
+    c_last = tau ** size * gains[last]
     if levant and abs(s) <= c_last:
         return 0.0, s / c_last
     sgn = 1.0 if s > 0.0 else -1.0
@@ -207,16 +230,16 @@ def _solve_implicit(s, tau, prm, size, deficit, levant):
     if deficit == 0.0:
         total = 1.0
         for i in range(count):
-            total += tau ** (i + 1) * prm[_HEAD + i]
+            total += tau ** (i + 1) * gains[i]
         return sgn * r / total, sgn
     if levant:
-        return sgn * _solve_levant_polynomial(r, tau, prm, size), sgn
+        return sgn * _solve_levant_polynomial(r, tau, gains, size), sgn
     # H(v) = h(e^v) = e^v + sum c_i e^(gamma_i v) is increasing and convex in v = ln x, so Newton
     # started above the root descends to it monotonically. Each term alone bounds the root:
     # x <= r and x <= (r / c_i)^(1 / gamma_i).
     x = r
     for i in range(count):
-        ci = tau ** (i + 1) * prm[_HEAD + i]
+        ci = tau ** (i + 1) * gains[i]
         bound = (r / ci) ** (1.0 / (1.0 - (i + 1) * deficit))
         if bound < x:
             x = bound
@@ -229,7 +252,7 @@ def _solve_implicit(s, tau, prm, size, deficit, levant):
         pw = 1.0
         for i in range(count):
             pw *= omega
-            term = tau ** (i + 1) * prm[_HEAD + i] * x * pw
+            term = tau ** (i + 1) * gains[i] * x * pw
             h += term
             dh += (1.0 - (i + 1) * deficit) * term
         f = h - r
@@ -244,160 +267,211 @@ def _solve_implicit(s, tau, prm, size, deficit, levant):
 
 
 @njit(cache=True)
-def advance(buf, y, tau, prm, scheme):
-    """Advance every channel by one sample of interval ``tau`` (s); returns a status code."""
-    size = (buf.shape[0] - 1) // 3
-    channels = buf.shape[1]
-    prev = size
-    new = size + 1
-    state = 2 * size + 1
-    deficit = prm[0]
-    levant = prm[1] != 0.0
-    work = int(prm[3])
-    off_re = _HEAD + size
-    off_im = off_re + size
-    off_kind = off_im + size
-    off_basis = off_kind + size
-    for c in range(channels):
-        if not np.isfinite(y[c]):
-            return 1
-    if scheme == 1 or scheme == 2:     # only the Taylor and exact propagations use them
-        _taylor_coefficients(prm, work, size, tau)
-    for c in range(channels):
-        if scheme == 3:
-            # implicit: backward Euler, the injection evaluated at the new error (uses y now)
-            w_next = 0.0
-            for i in range(size - 1, -1, -1):
-                w_next = buf[state + i, c] + tau * w_next
-                buf[new + i, c] = w_next
-            sigma, sign_value = _solve_implicit(buf[new, c] - y[c], tau, prm, size, deficit,
-                                                levant)
-            if abs(sigma) < _TINY:
-                sigma = 0.0
-            omega = _pow_scale(sigma, deficit) if sigma != 0.0 else 0.0
-            u_next = 0.0
-            for i in range(size - 1, -1, -1):
-                if levant and i == size - 1:
-                    v = prm[_HEAD + i] * sign_value
-                elif sigma == 0.0:
-                    v = 0.0
-                else:
-                    v = prm[_HEAD + i] * sigma * omega ** (i + 1)
-                u_next = v + tau * u_next
-                buf[new + i, c] -= tau * u_next
-            continue
-        sigma = buf[state, c] - buf[prev, c]
-        if scheme == 0 and deficit == 0.0 and abs(sigma) >= _TINY:
-            # linear injection (omega = 1) with Euler, in one pass: the operations of the general
-            # path below, about 10 % faster for the high-gain differentiator
-            for i in range(size):
-                acc = buf[state + i, c]
-                if i + 1 < size:
-                    acc += tau * buf[state + i + 1, c]
-                buf[new + i, c] = acc - tau * prm[_HEAD + i] * 1.0 * sigma
-            continue
-        # the chain of integrators: Euler, or exact (Taylor) propagation Phi(tau) z
+def _inject(p, s, c, sigma, tau):
+    """new_i -= tau k_i omega^(i+1) sigma: the homogeneous injection of the explicit schemes."""
+    omega = _pow_scale(sigma, p.deficit)
+    pw = 1.0
+    for i in range(p.size):
+        pw *= omega
+        s.new[i, c] -= tau * p.gains[i] * pw * sigma
+
+
+@njit(cache=True)
+def _propagate_taylor(p, s, c):
+    """new = Phi(tau) z, the chain of integrators propagated exactly (coefficients in work)."""
+    size = p.size
+    for i in range(size):
+        acc = 0.0
+        for j in range(i, size):
+            acc += s.work[size + 1 + j - i] * s.z[j, c]
+        s.new[i, c] = acc
+
+
+@njit(cache=True)
+def _taylor_coefficients(s, size, tau):
+    """work[size + 1 + j] = tau^j / j!."""
+    coef = 1.0
+    for j in range(size):
+        s.work[size + 1 + j] = coef
+        coef *= tau / (j + 1)
+
+
+@njit(cache=True)
+def euler_step(p, s, y, tau):
+    """The paper's explicit Euler: new = z + tau (z_(i+1) - k_i ceil(z_0 - prev)^gamma_i)."""
+    size = p.size
+    for c in range(s.z.shape[1]):
+        sigma = s.z[0, c] - s.prev[c]
         for i in range(size):
-            if scheme == 0:
-                acc = buf[state + i, c]
-                if i + 1 < size:
-                    acc += tau * buf[state + i + 1, c]
+            acc = s.z[i, c]
+            if i + 1 < size:
+                acc += tau * s.z[i + 1, c]
+            s.new[i, c] = acc
+        if abs(sigma) >= _TINY:
+            _inject(p, s, c, sigma, tau)
+
+
+@njit(cache=True)
+def taylor_step(p, s, y, tau):
+    """Euler with the chain of integrators propagated exactly (Livne and Levant)."""
+    _taylor_coefficients(s, p.size, tau)
+    for c in range(s.z.shape[1]):
+        sigma = s.z[0, c] - s.prev[c]
+        _propagate_taylor(p, s, c)
+        if abs(sigma) >= _TINY:
+            _inject(p, s, c, sigma, tau)
+
+
+@njit(cache=True)
+def _exact_gain_polynomial(p, s, x):
+    """work[0..size] = q(1 + x) = prod_j (x - d_j), d_j = exp(x r_j) - 1 (expm1: no cancellation)."""
+    size = p.size
+    work = s.work
+    for m in range(size + 1):
+        work[m] = 0.0
+    work[0] = 1.0
+    degree = 0
+    deadbeat = x * p.min_decay > 700.0
+    for j in range(size):
+        kind = p.root_kind[j]
+        if kind == 0.0:
+            continue
+        if kind == 1.0:
+            d = -1.0 if deadbeat else np.expm1(x * p.root_re[j])
+            # multiply q by (x - d)
+            for m in range(degree + 1, 0, -1):
+                work[m] = work[m - 1] - d * work[m]
+            work[0] = -d * work[0]
+            degree += 1
+        else:
+            if deadbeat:
+                a1, a0 = 2.0, 1.0
             else:
-                acc = 0.0
-                for j in range(i, size):
-                    acc += prm[work + size + 1 + j - i] * buf[state + j, c]
-            buf[new + i, c] = acc
+                growth = np.expm1(x * p.root_re[j])
+                b = x * p.root_im[j]
+                sin_half = np.sin(0.5 * b)
+                cos_half = np.cos(0.5 * b)
+                versine = 2.0 * sin_half * sin_half  # 1 - cos b, without cancellation
+                re_d = growth * (1.0 - versine) - versine
+                im_d = (1.0 + growth) * 2.0 * sin_half * cos_half
+                a1 = -2.0 * re_d
+                a0 = re_d * re_d + im_d * im_d
+            # multiply q by (x^2 + a1 x + a0)
+            for m in range(degree + 2, 1, -1):
+                work[m] = work[m - 2] + a1 * work[m - 1] + a0 * work[m]
+            work[1] = a1 * work[0] + a0 * work[1]
+            work[0] = a0 * work[0]
+            degree += 2
+
+
+@njit(cache=True)
+def exact_step(p, s, y, tau):
+    """Eigenvalue mapping (Koch and Reichhartinger): Phi(tau) z with the error map's eigenvalues
+    placed at exp(tau omega r_j), bounded for any k_0 tau."""
+    size = p.size
+    _taylor_coefficients(s, size, tau)
+    for c in range(s.z.shape[1]):
+        sigma = s.z[0, c] - s.prev[c]
+        _propagate_taylor(p, s, c)
         if abs(sigma) < _TINY:
             continue
-        omega = _pow_scale(sigma, deficit)
-        if scheme != 2:
-            pw = 1.0
-            for i in range(size):
-                pw *= omega
-                buf[new + i, c] -= tau * prm[_HEAD + i] * pw * sigma
-            continue
-        # exact: place the eigenvalues of the error map at mu_j = exp(tau omega r_j), building
-        # q(1 + x) = prod (x - d_j), d_j = mu_j - 1 computed with expm1 (no cancellation)
-        for m in range(size + 1):
-            prm[work + m] = 0.0
-        prm[work] = 1.0
-        degree = 0
-        x = tau * omega
-        deadbeat = x * prm[4] > 700.0
-        for j in range(size):
-            kind = prm[off_kind + j]
-            if kind == 0.0:
-                continue
-            if kind == 1.0:
-                d = -1.0 if deadbeat else np.expm1(x * prm[off_re + j])
-                # multiply q by (x - d)
-                for m in range(degree + 1, 0, -1):
-                    prm[work + m] = prm[work + m - 1] - d * prm[work + m]
-                prm[work] = -d * prm[work]
-                degree += 1
-            else:
-                if deadbeat:
-                    a1, a0 = 2.0, 1.0
-                else:
-                    growth = np.expm1(x * prm[off_re + j])
-                    b = x * prm[off_im + j]
-                    sin_half = np.sin(0.5 * b)
-                    cos_half = np.cos(0.5 * b)
-                    versine = 2.0 * sin_half * sin_half  # 1 - cos b, without cancellation
-                    re_d = growth * (1.0 - versine) - versine
-                    im_d = (1.0 + growth) * 2.0 * sin_half * cos_half
-                    a1 = -2.0 * re_d
-                    a0 = re_d * re_d + im_d * im_d
-                # multiply q by (x^2 + a1 x + a0)
-                for m in range(degree + 2, 1, -1):
-                    prm[work + m] = prm[work + m - 2] + a1 * prm[work + m - 1] + a0 * prm[work + m]
-                prm[work + 1] = a1 * prm[work] + a0 * prm[work + 1]
-                prm[work] = a0 * prm[work]
-                degree += 2
+        _exact_gain_polynomial(p, s, tau * _pow_scale(sigma, p.deficit))
         scale_i = 1.0
         for i in range(size):
             gain = 0.0
             for m in range(size + 1):
-                gain += prm[work + m] * prm[off_basis + m * size + i]
-            buf[new + i, c] -= gain * scale_i * sigma
+                gain += s.work[m] * p.basis[m, i]
+            s.new[i, c] -= gain * scale_i * sigma
             scale_i /= tau
+
+
+@njit(cache=True)
+def implicit_step(p, s, y, tau):
+    """Implicit (backward) Euler, the injection at the new error with the set-valued sign term."""
+    size = p.size
+    for c in range(s.z.shape[1]):
+        w_next = 0.0
+        for i in range(size - 1, -1, -1):
+            w_next = s.z[i, c] + tau * w_next
+            s.new[i, c] = w_next
+        sigma, sign_value = _solve_implicit(s.new[0, c] - y[c], tau, p.gains, size, p.deficit,
+                                            p.levant)
+        if abs(sigma) < _TINY:
+            sigma = 0.0
+        omega = _pow_scale(sigma, p.deficit) if sigma != 0.0 else 0.0
+        u_next = 0.0
+        for i in range(size - 1, -1, -1):
+            if p.levant and i == size - 1:
+                v = p.gains[i] * sign_value
+            elif sigma == 0.0:
+                v = 0.0
+            else:
+                v = p.gains[i] * sigma * omega ** (i + 1)
+            u_next = v + tau * u_next
+            s.new[i, c] -= tau * u_next
+
+
+@njit(cache=True)
+def _commit(p, s, y, tau):
+    """Take ``new`` as the state when it is finite (False otherwise); outputs w = z, or M(tau) z
+    for the implicit scheme."""
+    size = p.size
+    channels = s.z.shape[1]
     for c in range(channels):
         for i in range(size):
-            if not np.isfinite(buf[new + i, c]):
-                return 2
-    off_map = off_basis + (size + 1) * size
+            if not np.isfinite(s.new[i, c]):
+                return False
     for c in range(channels):
         for i in range(size):
-            buf[state + i, c] = buf[new + i, c]
-        buf[prev, c] = y[c]
+            s.z[i, c] = s.new[i, c]
+        s.prev[c] = y[c]
         for i in range(size):
-            if scheme != 3:
-                buf[i, c] = buf[state + i, c]
+            if p.scheme != IMPLICIT:
+                s.w[i, c] = s.z[i, c]
                 continue
             acc = 0.0
             pw = 1.0
             for j in range(i, size):
-                acc += prm[off_map + i * size + j] * pw * buf[state + j, c]
+                acc += p.bd_map[i, j] * pw * s.z[j, c]
                 pw *= tau
-            buf[i, c] = acc
-    return 0
+            s.w[i, c] = acc
+    return True
 
 
 @njit(cache=True)
-def advance_many(buf, ys, times, t_last, prm, scheme, out):
-    """Advance through every row of ``ys`` (times ``times``, s), storing the states in ``out``.
+def advance(prm, st, y, t):
+    """Advance every channel to the sample ``y`` taken at ``t`` (s, after ``st.t``); a status code."""
+    p = prm[0]
+    s = st[0]
+    for c in range(y.shape[0]):
+        if not np.isfinite(y[c]):
+            return STATUS_NONFINITE_INPUT
+    tau = t - s.t
+    scheme = p.scheme
+    if scheme == EULER:
+        euler_step(p, s, y, tau)
+    elif scheme == TAYLOR:
+        taylor_step(p, s, y, tau)
+    elif scheme == EXACT:
+        exact_step(p, s, y, tau)
+    else:
+        implicit_step(p, s, y, tau)
+    if not _commit(p, s, y, tau):
+        return STATUS_DIVERGED
+    s.t = t
+    return STATUS_OK
+
+
+@njit(cache=True)
+def advance_many(prm, st, ys, times, out):
+    """Advance through every row of ``ys`` (times ``times``, s), storing the outputs in ``out``.
 
     Returns the index of the first failing sample (with the status in the second slot), or -1.
     """
-    size = (buf.shape[0] - 1) // 3
-    channels = buf.shape[1]
-    t_prev = t_last
+    s = st[0]
     for k in range(ys.shape[0]):
-        status = advance(buf, ys[k], times[k] - t_prev, prm, scheme)
-        if status != 0:
+        status = advance(prm, st, ys[k], times[k])
+        if status != STATUS_OK:
             return k, status
-        t_prev = times[k]
-        for i in range(size):
-            for c in range(channels):
-                out[k, i, c] = buf[i, c]
+        out[k] = s.w
     return -1, 0

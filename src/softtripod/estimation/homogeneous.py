@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from .._validation import as_array, check_in_range, check_positive
-from ..errors import NonFiniteError, NotResetError, ShapeError, SimulationDiverged
+from ..errors import (NonFiniteError, NotResetError, ParameterError, ShapeError,
+                      SimulationDiverged)
 from . import _kernels
 from .gains import check_hurwitz
 
@@ -70,8 +71,7 @@ class HomogeneousDifferentiator:
         self.gains = gains
         self.scheme = scheme
         self.dt = dt
-        self._buf = None
-        self._t = 0.0
+        self._state = None
 
     # -- family hooks -----------------------------------------------------------------------
     def _family(self) -> tuple[float, np.ndarray]:
@@ -79,7 +79,7 @@ class HomogeneousDifferentiator:
         name = type(self).__name__
         alpha = check_in_range(self.alpha, "alpha", name, self.order / (self.order + 1), 1.0)
         if self.gains is None:
-            raise ValueError(f"The 'gains' parameter of {name} must be given (k_0..k_n, "
+            raise ParameterError(f"The 'gains' parameter of {name} must be given (k_0..k_n, "
                              f"{self.order + 1} numbers); got None")
         gains = as_array(self.gains, "gains", name, (self.order + 1,))
         return alpha, gains
@@ -93,18 +93,28 @@ class HomogeneousDifferentiator:
         name = type(self).__name__
         if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)) \
                 or not 1 <= self.order <= MAX_ORDER:
-            raise ValueError(f"The 'order' parameter of {name} must be an integer in "
+            raise ParameterError(f"The 'order' parameter of {name} must be an integer in "
                              f"[1, {MAX_ORDER}]; got {self.order!r}")
         if self.scheme not in SCHEMES:
-            raise ValueError(f"The 'scheme' parameter of {name} must be one of "
+            raise ParameterError(f"The 'scheme' parameter of {name} must be one of "
                              f"{', '.join(map(repr, SCHEMES))}; got {self.scheme!r}")
         dt = check_positive(self.dt, "dt", name)
         alpha, gains = self._family()
         roots = check_hurwitz(gains, name)
         gains = np.array(gains, dtype=float)
         return {"_dt": dt, "alpha_": float(alpha), "gains_": gains,
-                "_prm": _kernels.pack_parameters(gains, float(alpha), roots),
-                "_code": _kernels.SCHEME_CODES[self.scheme], "_size": int(self.order) + 1}
+                "_prm": _kernels.pack_parameters(gains, float(alpha), roots, self.scheme),
+                "_size": int(self.order) + 1}
+
+    def validate(self) -> None:
+        """Check every parameter now (they are otherwise checked at :meth:`reset`); nothing changes.
+
+        Raises
+        ------
+        ParameterError, UnstableGainsError
+            A bad parameter.
+        """
+        self._compile()
 
     # -- streaming --------------------------------------------------------------------------
     def reset(self, y0, t0: float = 0.0, derivatives=None) -> np.ndarray:
@@ -141,29 +151,44 @@ class HomogeneousDifferentiator:
             derivatives = np.zeros((self.order, channels))
         derivatives = as_array(derivatives, "derivatives", name, (self.order, channels))
         size = derived["_size"]
-        buf = np.zeros((_kernels.buffer_rows(self.order), channels))
-        buf[0] = y0
-        buf[1:size] = derivatives
+        state = _kernels.new_state(size, channels)
+        s = state[0]
+        s["w"][0] = y0
+        s["w"][1:] = derivatives
         if self.scheme == "implicit":
             # the outputs are M(tau) z: start from the state that shows (y0, derivatives) at dt
-            buf[2 * size + 1:] = np.linalg.solve(
-                _kernels.backward_difference_map(self.order, derived["_dt"]), buf[:size])
+            s["z"] = np.linalg.solve(_kernels.backward_difference_map(self.order, derived["_dt"]),
+                                     s["w"])
         else:
-            buf[2 * size + 1:] = buf[:size]
-        buf[size] = y0
+            s["z"] = s["w"]
+        s["prev"] = y0
+        s["t"] = t0
         self.__dict__.update(derived)
-        self._buf = buf
-        self._t = t0
+        self._bind(state)
         self._shape = (channels,)
-        return buf[:size].copy()
+        return s["w"].copy()
+
+    def _bind(self, state: np.ndarray) -> None:
+        """Own ``state``, with views of its outputs and time for the Python-side reads."""
+        self._state = state
+        self._outputs = state["w"][0]
+        self._times = state["t"]
+
+    def kernel(self) -> tuple[np.ndarray, np.ndarray]:
+        """(parameters, state): the records that :func:`softtripod.estimation._kernels.advance`
+        steps, owned by this object (after :meth:`reset`; a compiled loop advances them in place)."""
+        if self._state is None:
+            raise NotResetError(f"{type(self).__name__}.kernel() called before reset()")
+        return self._prm, self._state
 
     def _check_time(self, t) -> float:
+        t_prev = float(self._times[0])
         if t is None:
-            return self._t + self._dt
+            return t_prev + self._dt
         t = float(t)
-        if not t > self._t or t == np.inf:
-            raise ValueError(f"The 't' parameter of {type(self).__name__}.step must be finite and "
-                             f"greater than the previous time {self._t!r}; got {t!r}")
+        if not t > t_prev or t == np.inf:
+            raise ParameterError(f"The 't' parameter of {type(self).__name__}.step must be finite "
+                                 f"and greater than the previous time {t_prev!r}; got {t!r}")
         return t
 
     def step(self, y, t: float | None = None) -> np.ndarray:
@@ -192,8 +217,7 @@ class HomogeneousDifferentiator:
         SimulationDiverged
             The update overflowed (gains too high for an explicit scheme); the state is unchanged.
         """
-        buf = self._buf
-        if buf is None:
+        if self._state is None:
             raise NotResetError(f"{type(self).__name__}.step() called before reset()")
         t = self._check_time(t)
         # contiguous float64 (a scalar becomes shape (1,)): one compiled specialisation only
@@ -201,11 +225,10 @@ class HomogeneousDifferentiator:
         if y.shape != self._shape:
             raise ShapeError(f"The 'y' parameter of {type(self).__name__}.step must have shape "
                              f"{self._shape}; got {y.shape}")
-        status = _kernels.advance(buf, y, t - self._t, self._prm, self._code)
+        status = _kernels.advance(self._prm, self._state, y, t)
         if status:
             self._raise(status, "y")
-        self._t = t
-        return buf[:self._size].copy()
+        return self._outputs.copy()
 
     def run(self, Y, t=None) -> np.ndarray:
         """Feed a whole record; the same numbers as calling :meth:`step` on each row.
@@ -228,20 +251,21 @@ class HomogeneousDifferentiator:
         NotResetError, ShapeError, NonFiniteError, ValueError, SimulationDiverged
             As :meth:`step`; on any error the state is left as it was before the call.
         """
-        if self._buf is None:
+        if self._state is None:
             raise NotResetError(f"{type(self).__name__}.run() called before reset()")
+        t_prev = float(self._times[0])
         name = type(self).__name__
         Y = np.ascontiguousarray(as_array(Y, "Y", name, (None, self._shape[0]), finite=False))
         rows = Y.shape[0]
         if t is None:
-            times = self._t + self._dt * np.arange(1, rows + 1)
+            times = t_prev + self._dt * np.arange(1, rows + 1)
         else:
             times = np.ascontiguousarray(as_array(t, "t", name, (rows,)))
-            steps = np.diff(np.concatenate(([self._t], times)))
+            steps = np.diff(np.concatenate(([t_prev], times)))
             if rows and not np.all(steps > 0):
                 bad = int(np.argmin(steps > 0))
-                raise ValueError(f"The 't' parameter of {name}.run must be increasing and after "
-                                 f"the previous time {self._t!r}; sample {bad} is at "
+                raise ParameterError(f"The 't' parameter of {name}.run must be increasing and "
+                                 f"after the previous time {t_prev!r}; sample {bad} is at "
                                  f"{float(times[bad])!r}")
         bad = ~np.isfinite(Y)
         if bad.any():
@@ -249,13 +273,11 @@ class HomogeneousDifferentiator:
             raise NonFiniteError(f"The 'Y' parameter of {name}.run must be finite; row {row} "
                                  f"holds NaN or inf")
         out = np.empty((rows, self._size, self._shape[0]))
-        buf = self._buf.copy()
-        index, status = _kernels.advance_many(buf, Y, times, self._t, self._prm, self._code, out)
+        state = self._state.copy()
+        index, status = _kernels.advance_many(self._prm, state, Y, times, out)
         if index >= 0:
             self._raise(status, f"Y[{index}]")
-        self._buf = buf
-        if rows:
-            self._t = float(times[-1])
+        self._bind(state)
         return out
 
     def _raise(self, status: int, what: str) -> None:
@@ -270,15 +292,15 @@ class HomogeneousDifferentiator:
     # -- inspection -------------------------------------------------------------------------
     @property
     def time(self) -> float:
-        """Time of the last sample, s."""
-        return self._t
+        """Time of the last sample, s (0 before :meth:`reset`)."""
+        return 0.0 if self._state is None else float(self._times[0])
 
     @property
     def estimates(self) -> np.ndarray:
         """Copy of the current estimates, shape (order + 1, channels) (units/s^i)."""
-        if self._buf is None:
+        if self._state is None:
             raise NotResetError(f"{type(self).__name__}.estimates read before reset()")
-        return self._buf[:self._size].copy()
+        return self._outputs.copy()
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(order={self.order!r}, scheme={self.scheme!r}, "
