@@ -15,6 +15,8 @@ def smooth_d(t, P, V):
 
 
 def _make(model, oracle, **kw):
+    # the paper's form of the law: the oracle returns the true P, P', P'', not estimates of y - q
+    kw.setdefault("input_aware", False)
     return CompensatingController(model, oracle, KP, KD, **kw)
 
 
@@ -139,11 +141,12 @@ def test_reset_rejects_bad_configuration(paper_model, oracle_factory):
 def test_with_a_real_differentiator_the_d_hat_filter_is_needed(paper_model, loop, references):
     """With a lagging P'' estimate, (9) + (10) is a one-sample integrator on P'' - xi3 and
     diverges; a first-order filter on d_hat (tau_d ~ 3 x the differentiator's lag) restores it."""
-    levant = pytest.importorskip("softtripod.estimation.levant")
+    from softtripod.estimation import levant
     results = {}
     for tau in (0.0, 0.03):
         diff = levant.LevantDifferentiator(order=2, L=1e4, scheme="exact", dt=1e-3)
-        r = loop(CompensatingController(paper_model, diff, KP, KD, d_filter_s=tau), paper_model,
+        r = loop(CompensatingController(paper_model, diff, KP, KD, d_filter_s=tau,
+                                        input_aware=False), paper_model,
                  references["paper"], smooth_d, 6.0 if tau else 2.0, P0=[-10.0, 30.0, 10.0])
         results[tau] = r
     assert results[0.0]["diverged"]
@@ -159,7 +162,7 @@ def test_with_a_real_differentiator_the_d_hat_filter_is_needed(paper_model, loop
 ])
 def test_input_aware_differentiation(paper_model, loop, references, rng, rate_hz, noise_mm,
                                      plain_bound, aware_bound):
-    levant = pytest.importorskip("softtripod.estimation.levant")
+    from softtripod.estimation import levant
     dt = 1.0 / rate_hz
     for aware in (False, True):
         diff = levant.LevantDifferentiator(order=2, L=1e4, scheme="exact", dt=dt)
@@ -179,7 +182,7 @@ def test_input_aware_differentiation(paper_model, loop, references, rng, rate_hz
 
 @pytest.mark.parametrize("aware", [False, True])
 def test_replay_equals_stepping(paper_model, rng, aware):
-    levant = pytest.importorskip("softtripod.estimation.levant")
+    from softtripod.estimation import levant
     n = 300
     t = 1e-3 * np.arange(1, n + 1)
     Y = np.stack([np.sin(3 * t), np.cos(2 * t), t], axis=1) + 0.01 * rng.normal(size=(n, 3))

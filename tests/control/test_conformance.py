@@ -40,7 +40,8 @@ def _controllers():
     kp, kd = gains_from_settling(0.4, 1.0)
     p, s, a = pid_gains_from_settling(1.0), smc_gains(0.4, 100.0, 0.1), adrc_gains(0.4)
     return {
-        "proposed": lambda: CompensatingController(m, _Levantish(), kp, kd, d_filter_s=0.03, **LIMITS),
+        "proposed-paper-form": lambda: CompensatingController(m, _Levantish(), kp, kd, d_filter_s=0.03,
+                                                              input_aware=False, **LIMITS),
         "proposed-input-aware": lambda: CompensatingController(m, _Levantish(), kp, kd,
                                                                input_aware=True, **LIMITS),
         "no-compensation": lambda: CompensatingController(m, _Levantish(), kp, kd, compensate=False, **LIMITS),
@@ -119,7 +120,7 @@ def test_returned_command_is_a_copy_and_diagnostics_are_logged(name, rng):
     diag = ctrl.diagnostics()
     assert not np.any(diag["u_raw"] == 99.0)
     assert {"P_hat", "P_dot_hat", "e", "u_raw"} <= set(diag)
-    if name in ("proposed", "proposed-input-aware", "no-compensation"):
+    if name in ("proposed-paper-form", "proposed-input-aware", "no-compensation"):
         assert {"P_ddot_hat", "d_hat"} <= set(diag)
     if name == "adrc":
         assert "d_hat" in diag

@@ -20,7 +20,6 @@ DIFF = {"method": "hosm", "order": 2, "scheme": "exact", "L": 1e4}
      ADRCController),
 ])
 def test_each_kind_builds_and_steps(paper_model, table, cls):
-    pytest.importorskip("softtripod.estimation.config")
     c = build_controller(table, paper_model, 500.0)
     assert isinstance(c, cls)
     with pytest.raises(NotResetError):  # the factory's validation does not count as a reset

@@ -20,8 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validation import check_positive
-from ..estimation.eso import ExtendedStateObserver
-from ..estimation.uncertainty import _check_model
+from ..model.checks import require_nominal_model
 from . import _kernels as K
 from ._common import LimitedController, mat33, vec3
 from .gains import _per_axis, check_gains, gains_from_settling
@@ -89,40 +88,44 @@ class ADRCController(LimitedController):
         self.u_max = u_max
         self.rate_max = rate_max
 
-    def reset(self, y0, t0: float = 0.0, u0=None) -> None:
-        """Validate and start the ESO at ``y0`` (mm), ``t0`` (s), applied angles ``u0`` (rad)."""
+    _diagnostics = {"P_hat": ("z", 0), "P_dot_hat": ("z", 1), "f_hat": ("z", 2),
+                    "d_hat": ("d_hat", None), "e": ("e", None), "u_raw": ("u_raw", None)}
+
+    def _parameters(self) -> np.ndarray:
         owner = self._owner
-        model = _check_model(self.model, owner)
+        model = require_nominal_model(self.model, owner)
         kp = _per_axis(self.Kp, "Kp", owner)
         kd = _per_axis(self.Kd, "Kd", owner)
         check_gains(kp, kd)
-        check_positive(self.observer_bandwidth_rad_s, "observer_bandwidth_rad_s", owner)
-        y0, u0 = self._start(y0, t0, u0)
-        self.observer = ExtendedStateObserver(model.B, self.observer_bandwidth_rad_s)
-        self.observer.reset(y0, self._t, u0)
-        self._mats = K.pack_matrices(model)
-        self._gains = np.ascontiguousarray(np.stack([kp, kd]))
-        self._state = np.zeros((5, 3))
-        self._state[0] = u0
+        omega = check_positive(self.observer_bandwidth_rad_s, "observer_bandwidth_rad_s", owner)
+        return K.new_parameters(K.ADRC_PARAMETERS, model, self._limits(), Kp=kp, Kd=kd,
+                                omega_o=omega)
+
+    def reset(self, y0, t0: float = 0.0, u0=None) -> None:
+        """Validate and start the ESO at ``y0`` (mm), ``t0`` (s), applied angles ``u0`` (rad).
+
+        The observer state starts at z = (y0, 0, -B u0), the robot at rest under u0
+        (:class:`~softtripod.estimation.eso.ExtendedStateObserver`, whose kernel this controller
+        steps on its own record).
+        """
+        prm = self._parameters()
+        y0, u0, t0 = self._start(y0, t0, u0)
+        state = K.new_state(K.ADRC_STATE, t0, u0)
+        state["z"][0, 0] = y0
+        state["z"][0, 2] = -self.model.B @ u0
+        self._bind(prm, state)
 
     def step(self, y, t: float, ref, u_applied) -> np.ndarray:
         """One update: ``y`` mm at ``t`` s, ``ref`` rows (mm, mm/s, mm/s^2), ``u_applied`` rad -> u, rad (3,)."""
-        dt = self._dt(t)
+        self._dt(t)
         owner = self._owner
         y = vec3(y, "y", owner)
         ref = mat33(ref, "ref", owner)
         ua = vec3(u_applied, "u_applied", owner)
-        if not K.inputs_finite(y, ref, ua):  # before the differentiator consumes y
-            self._check(1, t)
-        z = self.observer.update(y, t, ua)
-        self._check(K.adrc_law(z, ref, self._mats, self._gains, self._lim, self._state, dt), t)
-        return self._state[0].copy()
+        self._check(K.adrc_step(self._prm, self._state, y, float(t), ref, ua), t)
+        return self._u.copy()
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Last step's P_hat (mm), P_dot_hat (mm/s), f_hat (mm/s^2), d_hat = f_hat - A_p P_hat -
         A_v P_dot_hat (mm/s^2), e (mm), u_raw (rad)."""
-        if self._t is None:
-            return {}
-        z, s = self.observer.z, self._state
-        return {"P_hat": z[0].copy(), "P_dot_hat": z[1].copy(), "f_hat": z[2].copy(),
-                "d_hat": s[1].copy(), "e": s[3].copy(), "u_raw": s[2].copy()}
+        return super().diagnostics()

@@ -77,10 +77,10 @@ class ProposedConfig:
     literal_eq9 : bool
         The paper's printed (9) without B u (demonstration only).
     input_aware : bool
-        Differentiate y - q with q'' = B u (see :class:`CompensatingController`). Defaults to
-        True, unlike the class: with a real differentiator the paper's plain form diverges unless
-        d_hat is filtered, and even then fails at 120 Hz or with 0.2 mm noise (docs/control.md).
-        Set ``input_aware = false`` (and e.g. ``d_filter_s = 0.03``) for the paper's form.
+        Differentiate y - q with q'' = B u (see :class:`CompensatingController`, whose default it
+        shares): True. With a real differentiator the paper's plain form diverges unless d_hat is
+        filtered, and even then fails at 120 Hz or with 0.2 mm noise (docs/control.md). Set
+        ``input_aware = false`` (and e.g. ``d_filter_s = 0.03``) for the paper's form.
     d_filter_s : float or 3 floats
         Low-pass time constant on d_hat, s (0 = none).
     u_min, u_max : float or 3 floats
@@ -326,8 +326,7 @@ def build_controller(table: dict, model: NominalModel, rate_hz: float,
 def _validated(controller: Controller, path: str) -> Controller:
     """Run the controller's own checks now (they normally run at reset) so that errors name the table."""
     try:
-        controller.reset(np.zeros(3), 0.0, np.zeros(3))
+        controller.validate()
     except (SofttripodError, ValueError, TypeError) as exc:
         raise ConfigError(f"invalid '{path}': {exc}") from exc
-    controller._t = None  # back to "not reset": the runner must call reset() itself
     return controller

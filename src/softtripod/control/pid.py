@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from .._validation import check_in_range, check_positive
-from ..estimation.uncertainty import _check_model
-from ..errors import UnstableGainsError
+from ..errors import ParameterError, UnstableGainsError
+from ..model.checks import require_nominal_model
 from . import _kernels as K
 from ._common import LimitedController, mat33, vec3
 from .gains import _normalised_settling, _per_axis
@@ -114,10 +114,12 @@ class PIDController(LimitedController):
         self.u_max = u_max
         self.rate_max = rate_max
 
-    def reset(self, y0, t0: float = 0.0, u0=None) -> None:
-        """Validate and start at measurement ``y0`` (mm), time ``t0`` (s), applied angles ``u0`` (rad)."""
+    _diagnostics = {"e": ("e", None), "integral": ("integral", None), "P_hat": ("P_hat", None),
+                    "P_dot_hat": ("P_dot_hat", None), "u_raw": ("u_raw", None)}
+
+    def _parameters(self) -> np.ndarray:
         owner = self._owner
-        model = _check_model(self.model, owner)
+        model = require_nominal_model(self.model, owner)
         kp = _per_axis(self.Kp, "Kp", owner)
         ki = _per_axis(self.Ki, "Ki", owner)
         kd = _per_axis(self.Kd, "Kd", owner)
@@ -130,7 +132,7 @@ class PIDController(LimitedController):
             raise UnstableGainsError(f"The gains of {owner} must satisfy Kd Kp > Ki (Routh-Hurwitz of "
                                      f"s^3 + Kd s^2 + Kp s + Ki); got Kd Kp={(kd * kp).tolist()}, Ki={ki.tolist()}")
         if np.any(tau <= 0):
-            raise ValueError(f"The 'tau_f' parameter of {owner} must be > 0; got {tau.tolist()}")
+            raise ParameterError(f"The 'tau_f' parameter of {owner} must be > 0; got {tau.tolist()}")
         if self.tracking_time_s is None:
             tt = np.where(ki > 0, np.sqrt(np.divide(kd, ki, out=np.ones(3), where=ki > 0)),
                           1.0 / np.sqrt(kp))
@@ -138,33 +140,34 @@ class PIDController(LimitedController):
         else:
             tt = _per_axis(self.tracking_time_s, "tracking_time_s", owner)
             if np.any(tt <= 0):
-                raise ValueError(f"The 'tracking_time_s' parameter of {owner} must be > 0; got {tt.tolist()}")
-        y0, u0 = self._start(y0, t0, u0)
-        self._mats = K.pack_matrices(model)
-        self._gains = np.ascontiguousarray(np.stack([kp, ki, kd, tau, 1.0 / tt]))
-        self._state = np.zeros((8, 3))
-        self._state[0] = u0
-        self._state[1] = model.B @ u0
-        self._state[2] = y0
+                raise ParameterError(f"The 'tracking_time_s' parameter of {owner} must be > 0; "
+                                     f"got {tt.tolist()}")
+        return K.new_parameters(K.PID_PARAMETERS, model, self._limits(), Kp=kp, Ki=ki, Kd=kd,
+                                tau_f=tau, inv_tracking_time=1.0 / tt)
+
+    def reset(self, y0, t0: float = 0.0, u0=None) -> None:
+        """Validate and start at measurement ``y0`` (mm), time ``t0`` (s), applied angles ``u0`` (rad)."""
+        prm = self._parameters()
+        y0, u0, t0 = self._start(y0, t0, u0)
+        state = K.new_state(K.PID_STATE, t0, u0)
+        state["integral"] = self.model.B @ u0
+        state["P_hat"] = y0
+        self._bind(prm, state)
 
     def step(self, y, t: float, ref, u_applied) -> np.ndarray:
         """One PID update: ``y`` mm at ``t`` s, ``ref`` rows (mm, mm/s, mm/s^2) -> command, rad (3,).
 
         ``u_applied`` (rad) is accepted for the common interface and not used.
         """
-        dt = self._dt(t)
-        y = vec3(y, "y", self._owner)
-        ref = mat33(ref, "ref", self._owner)
-        ua = vec3(u_applied, "u_applied", self._owner)
-        if not K.inputs_finite(y, ref, ua):  # rejected like every controller, though unused
-            self._check(1, t)
-        self._check(K.pid_step(y, ref, self._mats, self._gains, self._lim, self._state, dt), t)
-        return self._state[0].copy()
+        self._dt(t)
+        owner = self._owner
+        y = vec3(y, "y", owner)
+        ref = mat33(ref, "ref", owner)
+        ua = vec3(u_applied, "u_applied", owner)
+        self._check(K.pid_step(self._prm, self._state, y, float(t), ref, ua), t)
+        return self._u.copy()
 
     def diagnostics(self) -> dict[str, np.ndarray]:
-        """Last step's e (mm), integrator I (mm/s^2), filtered P_dot_hat (mm/s), u_raw (rad)."""
-        if self._t is None:
-            return {}
-        s = self._state
-        return {"e": s[5].copy(), "integral": s[1].copy(), "P_hat": s[2].copy(),
-                "P_dot_hat": s[3].copy(), "u_raw": s[4].copy()}
+        """Last step's e (mm), integrator I (mm/s^2), measured P_hat (mm), filtered P_dot_hat
+        (mm/s), u_raw (rad)."""
+        return super().diagnostics()

@@ -26,10 +26,11 @@ import math
 import numpy as np
 
 from .._validation import check_in_range, check_nonnegative, check_positive
-from ..estimation.uncertainty import _check_model
-from ..errors import UnstableGainsError
+from ..errors import ParameterError, UnstableGainsError
+from ..model.checks import require_nominal_model
 from . import _kernels as K
-from ._common import LimitedController, check_differentiator, check_xi, mat33, vec3
+from ._common import (LimitedController, check_differentiator, check_xi, homogeneous_records,
+                      mat33, vec3)
 from .gains import _per_axis
 
 __all__ = ["SlidingModeController", "smc_gains"]
@@ -104,10 +105,12 @@ class SlidingModeController(LimitedController):
         self.u_max = u_max
         self.rate_max = rate_max
 
-    def reset(self, y0, t0: float = 0.0, u0=None) -> None:
-        """Validate and restart the differentiator at ``y0`` (mm), ``t0`` (s); ``u0`` (rad) applied now."""
+    _diagnostics = {"P_hat": ("P_hat", None), "P_dot_hat": ("P_dot_hat", None), "s": ("s", None),
+                    "e": ("e", None), "e_dot": ("e_dot", None), "u_raw": ("u_raw", None)}
+
+    def _parameters(self) -> np.ndarray:
         owner = self._owner
-        model = _check_model(self.model, owner)
+        model = require_nominal_model(self.model, owner)
         lam = _per_axis(self.lam, "lam", owner)
         k = _per_axis(self.K, "K", owner)
         phi = _per_axis(self.phi, "phi", owner)
@@ -115,35 +118,42 @@ class SlidingModeController(LimitedController):
             raise UnstableGainsError(f"The gains of {owner} must be lam > 0 and K > 0; "
                                      f"got lam={lam.tolist()}, K={k.tolist()}")
         if np.any(phi < 0):
-            raise ValueError(f"The 'phi' parameter of {owner} must be >= 0; got {phi.tolist()}")
+            raise ParameterError(f"The 'phi' parameter of {owner} must be >= 0; got {phi.tolist()}")
         check_differentiator(self.differentiator, 1, owner)
-        y0, u0 = self._start(y0, t0, u0)
-        self._mats = K.pack_matrices(model)
-        self._gains = np.ascontiguousarray(np.stack([lam, k, phi]))
-        self._state = np.zeros((6, 3))
-        self._state[0] = u0
-        self._xi = np.zeros((2, 3))
-        self._xi[0] = y0
-        self.differentiator.reset(y0, self._t)
+        return K.new_parameters(K.SMC_PARAMETERS, model, self._limits(), lam=lam, K=k, phi=phi)
+
+    def reset(self, y0, t0: float = 0.0, u0=None) -> None:
+        """Validate and restart the differentiator at ``y0`` (mm), ``t0`` (s); ``u0`` (rad) applied now."""
+        prm = self._parameters()
+        y0, u0, t0 = self._start(y0, t0, u0)
+        state = K.new_state(K.SMC_STATE, t0, u0)
+        state["P_hat"] = y0
+        self.differentiator.reset(y0, t0)
+        self._homogeneous = homogeneous_records(self.differentiator) is not None
+        self._bind(prm, state)
+
+    def _differentiator_records(self):
+        return homogeneous_records(self.differentiator)
 
     def step(self, y, t: float, ref, u_applied) -> np.ndarray:
         """One update: ``y`` mm at ``t`` s, ``ref`` rows (mm, mm/s, mm/s^2), ``u_applied`` rad -> u, rad (3,)."""
-        dt = self._dt(t)
+        self._dt(t)
+        t = float(t)
         owner = self._owner
         y = vec3(y, "y", owner)
         ref = mat33(ref, "ref", owner)
         ua = vec3(u_applied, "u_applied", owner)
-        if not K.inputs_finite(y, ref, ua):  # before the differentiator consumes y
-            self._check(1, t)
-        xi = check_xi(self.differentiator.step(y, t), 2, owner)
-        self._xi = xi
-        self._check(K.smc_step(xi, ref, ua, self._mats, self._gains, self._lim, self._state, dt), t)
-        return self._state[0].copy()
+        if self._homogeneous:
+            dprm, dst = self.differentiator.kernel()
+            status = K.smc_step(self._prm, self._state, dprm, dst, y, t, ref, ua)
+        else:
+            if not K.inputs_finite(y, ref, ua):  # before the differentiator consumes y
+                self._check(K.NONFINITE_INPUT, t)
+            xi = check_xi(self.differentiator.step(y, t), 2, owner)
+            status = K.smc_update(self._prm, self._state, xi, ua, ref, t)
+        self._check(status, t)
+        return self._u.copy()
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Last step's P_hat (mm), P_dot_hat (mm/s), s (mm/s), e (mm), e_dot (mm/s), u_raw (rad)."""
-        if self._t is None:
-            return {}
-        s = self._state
-        return {"P_hat": self._xi[0].copy(), "P_dot_hat": self._xi[1].copy(), "s": s[1].copy(),
-                "e": s[3].copy(), "e_dot": s[4].copy(), "u_raw": s[2].copy()}
+        return super().diagnostics()

@@ -33,12 +33,13 @@ import numpy as np
 from .._validation import as_array, check_positive
 from ..errors import NonFiniteError, NotResetError, ShapeError
 
-__all__ = ["ExtendedStateObserver", "eso_gains"]
+__all__ = ["ExtendedStateObserver", "eso_gains", "eso_update"]
 
 
 @numba.njit(cache=True)
-def _eso_update(z, y, u, B, omega, h):
-    """One predict-correct step in place; returns False on non-finite input."""
+def eso_update(z, y, u, B, omega, h):
+    """One predict-correct step of z (3, 3) in place over h (s) with y (mm), u (rad) held, B
+    (mm/(s^2 rad)), omega (rad/s); returns False on non-finite input (z unchanged)."""
     for i in range(3):
         if not (math.isfinite(y[i]) and math.isfinite(u[i])):
             return False
@@ -62,7 +63,7 @@ def _eso_update(z, y, u, B, omega, h):
 def _eso_run(Y, t, U, B, omega, out):
     for k in range(1, Y.shape[0]):
         out[k] = out[k - 1]
-        if not _eso_update(out[k], Y[k], U[k], B, omega, t[k] - t[k - 1]):
+        if not eso_update(out[k], Y[k], U[k], B, omega, t[k] - t[k - 1]):
             return k
     return -1
 
@@ -131,7 +132,7 @@ class ExtendedStateObserver:
         if not h > 0.0:
             raise ValueError(f"The 't' parameter of ExtendedStateObserver.step must increase; "
                              f"got t={t!r} after t={self._t!r}")
-        if not _eso_update(self.z, y, u_applied, self._B, self._omega, h):
+        if not eso_update(self.z, y, u_applied, self._B, self._omega, h):
             raise NonFiniteError("The 'y' and 'u_applied' parameters of ExtendedStateObserver.step "
                                  f"must be finite; got NaN or inf at t={t!r}")
         self._t = float(t)

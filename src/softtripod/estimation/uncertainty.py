@@ -17,15 +17,21 @@ import numba
 import numpy as np
 
 from .._validation import as_array
-from ..errors import NotResetError, ShapeError
+from ..errors import NotResetError, ParameterError, ParameterTypeError, ShapeError
+from ..model.checks import require_nominal_model
 from ..model.nominal import NominalModel
 
-__all__ = ["UncertaintyEstimator", "estimate_uncertainty"]
+__all__ = ["UncertaintyEstimator", "estimate_uncertainty", "uncertainty_estimate"]
 
 
 @numba.njit(cache=True)
-def _estimate_into(xi, u, A_p, A_v, B, include_input, out):
-    """d_hat (mm/s^2) from xi rows P, P', P'' and u (rad) into ``out`` (3,)."""
+def uncertainty_estimate(xi, u, A_p, A_v, B, include_input, out):
+    """The estimate (9): d_hat = xi3 - A_p xi1 - A_v xi2 [- B u] (mm/s^2) into ``out`` (3,).
+
+    The one implementation of (9): the streaming estimator, the batch estimate and the
+    compensating controller all call it. ``xi`` rows P (mm), P' (mm/s), P'' (mm/s^2); ``u`` rad;
+    ``include_input`` False is the paper's printed form.
+    """
     for i in range(3):
         acc = xi[2, i]
         for j in range(3):
@@ -35,10 +41,10 @@ def _estimate_into(xi, u, A_p, A_v, B, include_input, out):
         out[i] = acc
 
 
-def _check_model(model, owner: str) -> NominalModel:
-    if not isinstance(model, NominalModel):
-        raise TypeError(f"The 'model' parameter of {owner} must be a NominalModel; got {type(model).__name__}")
-    return model
+@numba.njit(cache=True)
+def _estimate_many(xis, U, A_p, A_v, B, include_input, out):
+    for k in range(xis.shape[0]):
+        uncertainty_estimate(xis[k], U[k], A_p, A_v, B, include_input, out[k])
 
 
 def estimate_uncertainty(P, P_dot, P_ddot, u, model: NominalModel,
@@ -62,17 +68,24 @@ def estimate_uncertainty(P, P_dot, P_ddot, u, model: NominalModel,
         d_hat, mm/s^2.
     """
     owner = "estimate_uncertainty"
-    model = _check_model(model, owner)
+    model = require_nominal_model(model, owner)
+    if not isinstance(include_input, bool):
+        raise ParameterTypeError(f"The 'include_input' parameter of {owner} must be a bool; "
+                                 f"got {include_input!r}")
     P = as_array(P, "P", owner)
     if P.ndim not in (1, 2) or P.shape[-1] != 3:
         raise ShapeError(f"The 'P' parameter of {owner} must have shape (N, 3) or (3,); got {P.shape}")
     arrays = {}
     for name, value in (("P_dot", P_dot), ("P_ddot", P_ddot), ("u", u)):
         arrays[name] = as_array(value, name, owner, P.shape)
-    d = arrays["P_ddot"] - P @ model.A_p.T - arrays["P_dot"] @ model.A_v.T
-    if include_input:
-        d = d - arrays["u"] @ model.B.T
-    return d
+    shape = P.shape
+    xis = np.ascontiguousarray(np.stack([P, arrays["P_dot"], arrays["P_ddot"]], axis=-2)
+                               .reshape(-1, 3, 3))
+    U = np.ascontiguousarray(arrays["u"].reshape(-1, 3))
+    out = np.empty((xis.shape[0], 3))
+    _estimate_many(xis, U, np.ascontiguousarray(model.A_p), np.ascontiguousarray(model.A_v),
+                   np.ascontiguousarray(model.B), include_input, out)
+    return out.reshape(shape)
 
 
 class UncertaintyEstimator:
@@ -102,14 +115,14 @@ class UncertaintyEstimator:
     def reset(self, y0, t0: float = 0.0) -> None:
         """Restart the differentiator at measurement ``y0`` (mm, (3,)) and time ``t0`` (s)."""
         owner = "UncertaintyEstimator"
-        model = _check_model(self.model, owner)
+        model = require_nominal_model(self.model, owner)
         order = getattr(self.differentiator, "order", None)
         if not isinstance(order, int) or order < 2:
-            raise ValueError(f"The 'differentiator' parameter of {owner} must estimate P'' "
+            raise ParameterError(f"The 'differentiator' parameter of {owner} must estimate P'' "
                              f"(order >= 2); got order {order!r}")
         if not isinstance(self.include_input, bool):
-            raise TypeError(f"The 'include_input' parameter of {owner} must be a bool; "
-                            f"got {self.include_input!r}")
+            raise ParameterTypeError(f"The 'include_input' parameter of {owner} must be a bool; "
+                                     f"got {self.include_input!r}")
         y0 = as_array(y0, "y0", owner, (3,))
         self.differentiator.reset(y0, float(t0))
         self._mats = (np.ascontiguousarray(model.A_p), np.ascontiguousarray(model.A_v),
@@ -126,7 +139,7 @@ class UncertaintyEstimator:
         owner = "UncertaintyEstimator.step"
         y = as_array(y, "y", owner, (3,))
         u = as_array(u_applied, "u_applied", owner, (3,))
-        xi = np.asarray(self.differentiator.step(y, t), dtype=float)
+        xi = np.ascontiguousarray(self.differentiator.step(y, t), dtype=float)
         self.xi = xi
-        _estimate_into(xi, u, self._mats[0], self._mats[1], self._mats[2], self.include_input, self._d)
+        uncertainty_estimate(xi, u, self._mats[0], self._mats[1], self._mats[2], self.include_input, self._d)
         return self._d.copy()
