@@ -126,7 +126,7 @@ def test_compiled_engine_gives_the_same_run():
     python = run_scenario(Scenario.from_dict(data, base_dir=EXAMPLES))
     data["run"]["engine"] = "compiled"
     compiled = run_scenario(Scenario.from_dict(data, base_dir=EXAMPLES))
-    assert compiled.meta.get("fast_path") and not python.meta.get("fast_path")
+    assert compiled.meta["engine"] == "compiled" and python.meta["engine"] == "python"
     np.testing.assert_allclose(compiled.P_true, python.P_true, atol=1e-9)
     np.testing.assert_allclose(compiled.u_cmd, python.u_cmd, atol=1e-9)
     data["run"]["engine"] = "compiled"

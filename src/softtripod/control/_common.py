@@ -180,6 +180,11 @@ class LimitedController(Controller):
     def _differentiator_records(self):
         return K.NO_DIFFERENTIATOR
 
+    def has_kernel(self) -> bool:
+        """Whether :meth:`kernel` will give records (before or after :meth:`reset`): True unless a
+        part (a differentiator) has no compiled kernel."""
+        return True
+
     def diagnostics(self) -> dict[str, np.ndarray]:
         """The internal signals of the last step (see each controller's documentation)."""
         if self._state is None:

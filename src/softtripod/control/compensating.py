@@ -140,6 +140,11 @@ class CompensatingController(LimitedController):
     def _differentiator_records(self):
         return homogeneous_records(self.differentiator)
 
+    def has_kernel(self) -> bool:
+        """Whether :meth:`kernel` gives records: True with a homogeneous-family differentiator."""
+        from ..estimation.homogeneous import HomogeneousDifferentiator
+        return isinstance(self.differentiator, HomogeneousDifferentiator)
+
     def step(self, y, t: float, ref, u_applied) -> np.ndarray:
         """One update of (9)-(10): ``y`` mm at ``t`` s, ``ref`` rows P_r, P_r', P_r'' (mm, mm/s,
         mm/s^2), ``u_applied`` rad -> command u, rad (3,)."""

@@ -135,6 +135,11 @@ class SlidingModeController(LimitedController):
     def _differentiator_records(self):
         return homogeneous_records(self.differentiator)
 
+    def has_kernel(self) -> bool:
+        """Whether :meth:`kernel` gives records: True with a homogeneous-family differentiator."""
+        from ..estimation.homogeneous import HomogeneousDifferentiator
+        return isinstance(self.differentiator, HomogeneousDifferentiator)
+
     def step(self, y, t: float, ref, u_applied) -> np.ndarray:
         """One update: ``y`` mm at ``t`` s, ``ref`` rows (mm, mm/s, mm/s^2), ``u_applied`` rad -> u, rad (3,)."""
         self._dt(t)

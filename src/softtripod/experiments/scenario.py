@@ -38,7 +38,8 @@ from ..simulation.mocap import MotionCaptureConfig
 from ..simulation.nominal_plant import DEFAULT_EFFECTIVE_MASS_KG, NominalPlant, synthetic_model
 from ..simulation.record import RunResult
 from ..simulation.references import ConstantReference, PaperTrajectory, Reference, StepReference
-from ..simulation.runner import U_FEEDBACK_MODES, RunEstimate, estimate_run, run_closed_loop
+from ..simulation.runner import (U_FEEDBACK_MODES, RunEstimate, compiled_engine_supported,
+                                 estimate_run, run_closed_loop)
 from ..simulation.servo import ServoConfig
 from ..simulation.uncertainty import UncertaintyConfig
 
@@ -229,10 +230,10 @@ class RunConfig:
     u_feedback : {"replica", "true", "command"}
         Source of the controller's u_applied (see :func:`run_closed_loop`).
     engine : {"python", "compiled", "auto"}
-        "python": the general runner (every plant and controller, full diagnostics); "compiled":
-        :func:`~softtripod.simulation.fast_loop.run_closed_loop_fast` (nominal plant and the
-        compensating controller only, same numbers, diagnostics P_hat, P_dot_hat, P_ddot_hat,
-        d_hat); "auto": compiled when supported.
+        The engine of :func:`~softtripod.simulation.runner.run_closed_loop` (same record):
+        "python" steps the components from Python; "compiled" composes their compiled kernels
+        (nominal plant, any controller with a homogeneous-family differentiator); "auto":
+        compiled when supported.
     """
 
     duration_s: float
@@ -527,24 +528,13 @@ def run_scenario(scenario: Scenario, progress: Callable[[float, float], None] | 
     P0 = plant.reset(u0) if scenario.reference.relative else np.zeros(3)
     reference = scenario.reference.build(P0)
     run = scenario.run
-    compiled = False
-    if run.engine != "python":
-        from ..simulation.fast_loop import fast_path_supported, run_closed_loop_fast
-        compiled = fast_path_supported(plant, controller, run.control_rate_hz, run.u_feedback)
-        if run.engine == "compiled" and not compiled:
-            raise ConfigError("'run.engine' = \"compiled\" needs plant.kind = \"nominal\", a "
-                              "proposed controller with a homogeneous differentiator, no "
-                              "run.control_rate_hz and u_feedback \"replica\" or \"true\"")
-    if compiled:
-        result = run_closed_loop_fast(plant, controller, reference, run.duration_s,
-                                      servo=scenario.servo, mocap=scenario.sensor_config(),
-                                      dt_s=run.dt_s, u0=u0, u_feedback=run.u_feedback,
-                                      progress=progress)
-    else:
-        result = run_closed_loop(plant, controller, reference, run.duration_s,
-                                 servo=scenario.servo, mocap=scenario.sensor_config(),
-                                 control_rate_hz=run.control_rate_hz, dt_s=run.dt_s, u0=u0,
-                                 u_feedback=run.u_feedback, progress=progress)
+    if run.engine == "compiled" and not compiled_engine_supported(plant, controller):
+        raise ConfigError("'run.engine' = \"compiled\" needs plant.kind = \"nominal\" and a "
+                          "controller whose differentiator is of the homogeneous family")
+    result = run_closed_loop(plant, controller, reference, run.duration_s,
+                             servo=scenario.servo, mocap=scenario.sensor_config(),
+                             control_rate_hz=run.control_rate_hz, dt_s=run.dt_s, u0=u0,
+                             u_feedback=run.u_feedback, progress=progress, engine=run.engine)
     disturbances = scenario.disturbances()
     pushes = [d.end_s for d in disturbances if isinstance(d, Push)]
     starts = [d.start_s for d in disturbances]

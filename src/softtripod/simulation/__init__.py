@@ -8,7 +8,7 @@ from .references import ConstantReference, PaperTrajectory, Reference, StepRefer
 from .uncertainty import UncertaintyConfig
 from .nominal_plant import DEFAULT_EFFECTIVE_MASS_KG, NominalPlant, synthetic_model
 from .record import RunResult
-from .runner import LoopTiming, run_closed_loop
+from .runner import LoopTiming, compiled_engine_supported, run_closed_loop
 from . import metrics
 from .metrics import (iae, max_error, overshoot, recovery_time, rms_error, saturated_fraction,
                       settling_time, steady_state_error)
@@ -19,12 +19,4 @@ __all__ = ["Plant", "Push", "AddedMass", "ServoConfig", "ServoModel", "servo_res
            "UncertaintyConfig", "NominalPlant", "synthetic_model", "DEFAULT_EFFECTIVE_MASS_KG",
            "RunResult", "run_closed_loop", "LoopTiming", "metrics", "settling_time", "overshoot",
            "iae", "rms_error", "max_error", "recovery_time", "steady_state_error",
-           "saturated_fraction", "run_closed_loop_fast", "fast_path_supported"]
-
-
-def __getattr__(name):
-    # The compiled loop imports the estimation kernels: load it only when asked for.
-    if name in ("run_closed_loop_fast", "fast_path_supported"):
-        from . import fast_loop
-        return getattr(fast_loop, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+           "saturated_fraction", "compiled_engine_supported"]

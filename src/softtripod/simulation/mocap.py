@@ -17,10 +17,11 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numba
 import numpy as np
 
 from .._validation import as_array, check_nonnegative
-from ..errors import NotResetError
+from ..errors import NotResetError, ParameterError, ParameterTypeError
 
 __all__ = ["MotionCaptureConfig", "MotionCapture", "MocapSample", "DEFAULT_MARKER_OFFSETS_MM"]
 
@@ -28,6 +29,19 @@ __all__ = ["MotionCaptureConfig", "MotionCapture", "MocapSample", "DEFAULT_MARKE
 DEFAULT_MARKER_OFFSETS_MM = tuple(
     (round(10.0 * math.cos(a), 12), 0.0, round(10.0 * math.sin(a), 12))
     for a in (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0))
+
+
+@numba.njit(cache=True)
+def measure(markers, unit_noise, noise_mm, centre, measured, position):
+    """One frame: ``measured`` = true markers (mm, (3, 3)) + noise_mm x unit noise (3, 3), and
+    ``position`` (3,) = their centroid minus the rigid body's centre ``centre`` (mm)."""
+    for i in range(3):
+        acc = 0.0
+        for j in range(3):
+            m = markers[j, i] + noise_mm * unit_noise[j, i]
+            measured[j, i] = m
+            acc += m
+        position[i] = acc / 3.0 - centre[i]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,20 +76,20 @@ class MotionCaptureConfig:
         owner = "MotionCaptureConfig"
         rate = float(self.rate_hz)
         if not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f"The 'rate_hz' parameter of {owner} must be > 0; got {self.rate_hz!r}")
+            raise ParameterError(f"The 'rate_hz' parameter of {owner} must be > 0; got {self.rate_hz!r}")
         object.__setattr__(self, "rate_hz", rate)
         object.__setattr__(self, "latency_s", check_nonnegative(self.latency_s, "latency_s", owner))
         object.__setattr__(self, "noise_mm", check_nonnegative(self.noise_mm, "noise_mm", owner))
         p = float(self.drop_probability)
         if not (0.0 <= p < 1.0):
-            raise ValueError(f"The 'drop_probability' parameter of {owner} must be in [0, 1); "
+            raise ParameterError(f"The 'drop_probability' parameter of {owner} must be in [0, 1); "
                              f"got {self.drop_probability!r}")
         object.__setattr__(self, "drop_probability", p)
         offsets = as_array(self.marker_offsets_mm, "marker_offsets_mm", owner, (3, 3))
         object.__setattr__(self, "marker_offsets_mm", tuple(tuple(float(v) for v in row)
                                                             for row in offsets))
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"The 'seed' parameter of {owner} must be an integer >= 0; got {self.seed!r}")
+            raise ParameterError(f"The 'seed' parameter of {owner} must be an integer >= 0; got {self.seed!r}")
 
     @property
     def period_s(self) -> float:
@@ -128,7 +142,7 @@ class MotionCapture:
         if self.config is None:
             self.config = MotionCaptureConfig()
         if not isinstance(self.config, MotionCaptureConfig):
-            raise TypeError(f"The 'config' parameter of MotionCapture must be a "
+            raise ParameterTypeError(f"The 'config' parameter of MotionCapture must be a "
                             f"MotionCaptureConfig; got {type(self.config).__name__}")
         drop_seq, noise_seq = np.random.SeedSequence(self.config.seed).spawn(2)
         self._drop_rng = np.random.default_rng(drop_seq)
@@ -136,6 +150,13 @@ class MotionCapture:
         self._offsets = np.asarray(self.config.marker_offsets_mm, float)
         self._centre = self._offsets.mean(axis=0)
         self._frame = 0
+
+    @property
+    def centre_mm(self) -> np.ndarray:
+        """Centroid of the rigid-body definition ``marker_offsets_mm``, mm (3,) (after reset)."""
+        if not hasattr(self, "_centre"):
+            raise NotResetError("MotionCapture.centre_mm read before reset()")
+        return self._centre.copy()
 
     def frame_time(self, frame: int) -> float:
         """Nominal capture time of frame number ``frame``, s."""
@@ -163,8 +184,10 @@ class MotionCapture:
         if drop:
             nan = np.full(3, np.nan)
             return MocapSample(frame, t, t_av, nan, np.full((3, 3), np.nan), True)
-        measured = markers + self.config.noise_mm * noise
-        position = measured.mean(axis=0) - self._centre
+        measured = np.empty((3, 3))
+        position = np.empty(3)
+        measure(np.ascontiguousarray(markers), noise, self.config.noise_mm, self._centre, measured,
+                position)
         return MocapSample(frame, t, t_av, position, measured, False)
 
     def draw(self, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
@@ -196,7 +219,7 @@ class MotionCapture:
         frame = self.frame
         n = int(n_frames)
         if n < 0:
-            raise ValueError(f"The 'n_frames' parameter of MotionCapture.draw must be >= 0; got {n_frames!r}")
+            raise ParameterError(f"The 'n_frames' parameter of MotionCapture.draw must be >= 0; got {n_frames!r}")
         if self.config.drop_probability > 0.0:
             dropped = self._drop_rng.random(n) < self.config.drop_probability
         else:
@@ -207,7 +230,7 @@ class MotionCapture:
         else:
             if not (isinstance(out, np.ndarray) and out.shape == (n, 3, 3) and out.dtype == np.float64
                     and out.flags.c_contiguous):
-                raise ValueError(f"The 'out' parameter of MotionCapture.draw_markers must be a "
+                raise ParameterError(f"The 'out' parameter of MotionCapture.draw_markers must be a "
                                  f"C-contiguous float64 array of shape {(n, 3, 3)}; got "
                                  f"{getattr(out, 'shape', type(out).__name__)}")
             markers = self._noise_rng.standard_normal(out=out)

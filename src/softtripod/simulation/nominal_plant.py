@@ -20,12 +20,13 @@ and g = (0, -9810, 0) mm/s^2; forces in mN (kg mm/s^2).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
 from .._validation import as_array, as_vector, check_positive
-from ..errors import SimulationDiverged
+from ..errors import NotResetError, ParameterTypeError, SimulationDiverged
 from ..model.frame import GRAVITY_MM_S2, MOTOR_AZIMUTHS_RAD
 from ..model.nominal import NominalModel
 from .disturbances import AddedMass, Push
@@ -252,10 +253,52 @@ def _advance_ws(x, t, u_start, u_end, dt, n_sub, mats, vec, pushes, masses, ws):
         _rk4_plain(x, t, u_start, u_end, dt, n_sub, mats, vec, ws)
 
 
+#: State record of the nominal plant: x = (P mm, P' mm/s), the arm angles u (rad) reached at
+#: the end of the last step, and the plant's clock t (s), which switches the perturbations.
+STATE = np.dtype([("x", np.float64, 6), ("u", np.float64, 3), ("t", np.float64)], align=True)
+
+
+class PlantKernel(NamedTuple):
+    """What a compiled loop steps with :func:`plant_step` and reads with :func:`plant_markers`:
+    the plant's own records (stepping them is stepping the plant)."""
+
+    mats: np.ndarray
+    vec: np.ndarray
+    pushes: np.ndarray
+    masses: np.ndarray
+    state: np.ndarray
+    marker_offsets: np.ndarray
+    internal_dt: float
+
+
 @numba.njit(cache=True)
-def _advance(x, t, u_start, u_end, dt, n_sub, mats, vec, pushes, masses):
-    """:func:`_advance_ws` with its own workspace."""
-    _advance_ws(x, t, u_start, u_end, dt, n_sub, mats, vec, pushes, masses, np.empty((5, 6)))
+def plant_step(mats, vec, pushes, masses, st, u_end, dt, n_sub, ws):
+    """Advance the state record ``st`` by ``dt`` s, the arm angles going linearly from st.u to
+    ``u_end`` (rad), in ``n_sub`` RK4 sub-steps. ``ws`` is a (6, 6) workspace. Returns False
+    (state unchanged) when the new state is not finite."""
+    s = st[0]
+    x = ws[5]
+    for i in range(6):
+        x[i] = s.x[i]
+    _advance_ws(x, s.t, s.u, u_end, dt, n_sub, mats, vec, pushes, masses, ws)
+    for i in range(6):
+        if not math.isfinite(x[i]):
+            return False
+    for i in range(6):
+        s.x[i] = x[i]
+    for i in range(3):
+        s.u[i] = u_end[i]
+    s.t += dt
+    return True
+
+
+@numba.njit(cache=True)
+def plant_markers(st, offsets, out):
+    """True marker positions (mm, (3, 3)): P plus the fixed offsets (the top piece translates)."""
+    s = st[0]
+    for j in range(3):
+        for i in range(3):
+            out[j, i] = s.x[i] + offsets[j, i]
 
 
 _NEWTON_CONVERGED, _NEWTON_SINGULAR, _NEWTON_FAILED = 0, 1, 2
@@ -330,6 +373,16 @@ def _newton_equilibrium(u0, mats, vec, pushes, masses, inertia_ratio, P):
     return _NEWTON_FAILED
 
 
+def substeps(dt: float, internal_dt: float) -> int:
+    """RK4 sub-steps of at most ``internal_dt`` s in a step of ``dt`` s."""
+    return max(1, math.ceil(dt / internal_dt - 1e-9))
+
+
+def diverged(t: float) -> SimulationDiverged:
+    """The error of a non-finite plant state at ``t`` (s)."""
+    return SimulationDiverged(f"NominalPlant: non-finite state at t = {t:.6g} s")
+
+
 class NominalPlant(Plant):
     """The nominal model with uncertainty d and perturbations, as a :class:`Plant`.
 
@@ -365,11 +418,11 @@ class NominalPlant(Plant):
     def _finalise(self) -> None:
         owner = "NominalPlant"
         if not isinstance(self.model, NominalModel):
-            raise TypeError(f"The 'model' parameter of {owner} must be a NominalModel; "
+            raise ParameterTypeError(f"The 'model' parameter of {owner} must be a NominalModel; "
                             f"got {type(self.model).__name__}")
         unc = UncertaintyConfig() if self.uncertainty is None else self.uncertainty
         if not isinstance(unc, UncertaintyConfig):
-            raise TypeError(f"The 'uncertainty' parameter of {owner} must be an UncertaintyConfig; "
+            raise ParameterTypeError(f"The 'uncertainty' parameter of {owner} must be an UncertaintyConfig; "
                             f"got {type(unc).__name__}")
         self._dt_max = check_positive(self.internal_dt, "internal_dt", owner)
         m_eff = check_positive(self.effective_mass_kg, "effective_mass_kg", owner)
@@ -392,16 +445,27 @@ class NominalPlant(Plant):
             elif isinstance(dist, AddedMass):
                 masses.append([dist.start_s, dist.position, dist.mass_kg, *GRAVITY_MM_S2])
             else:
-                raise TypeError(f"The 'disturbances' parameter of {owner} must hold Push or AddedMass; "
+                raise ParameterTypeError(f"The 'disturbances' parameter of {owner} must hold Push or AddedMass; "
                                 f"item {i} is {type(dist).__name__}")
         self._pushes = np.array(pushes, float).reshape(-1, 7)
         self._masses = np.array(masses, float).reshape(-1, 6)
         self._unc = unc
 
-    def kernel_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-        """(mats, vec, pushes, masses, internal_dt) bundle of the compiled integrator (after reset)."""
+    def kernel(self) -> PlantKernel:
+        """The records of :func:`plant_step` (after :meth:`reset`), owned by this plant."""
         self._require_reset()
-        return self._mats, self._vec, self._pushes, self._masses, self._dt_max
+        return PlantKernel(self._mats, self._vec, self._pushes, self._masses, self._state,
+                           self._offsets, self._dt_max)
+
+    def _require_reset(self) -> None:
+        if getattr(self, "_state", None) is None:
+            raise NotResetError(f"{type(self).__name__}.step() called before reset()")
+
+    @property
+    def time(self) -> float:
+        """Plant time, s (0 after :meth:`reset`)."""
+        self._require_reset()
+        return float(self._state[0]["t"])
 
     def equilibrium(self, u0=None) -> np.ndarray:
         """Static equilibrium P (mm) under arm angles ``u0`` (rad) at t = 0, by Newton's method.
@@ -427,9 +491,12 @@ class NominalPlant(Plant):
     def reset(self, u0=None) -> np.ndarray:
         """Start at rest at the static equilibrium under ``u0`` (rad, default zeros); t = 0. Returns P (mm)."""
         P = self.equilibrium(u0)
-        self._x = np.concatenate([P, np.zeros(3)])
-        self._u = np.zeros(3) if u0 is None else as_vector(u0, "u0", "NominalPlant.reset", 3)
-        self._time = 0.0
+        state = np.zeros(1, STATE)
+        state["x"][0, :3] = P
+        state["u"] = np.zeros(3) if u0 is None else as_vector(u0, "u0", "NominalPlant.reset", 3)
+        self._state = state
+        self._x = state["x"][0]
+        self._ws = np.empty((6, 6))
         return P.copy()
 
     def step(self, u, dt: float) -> np.ndarray:
@@ -439,17 +506,12 @@ class NominalPlant(Plant):
         before the step is kept).
         """
         self._require_reset()
-        u = as_vector(u, "u", "NominalPlant.step", 3)
+        u = np.ascontiguousarray(as_vector(u, "u", "NominalPlant.step", 3))
         dt = check_positive(dt, "dt", "NominalPlant.step")
-        n_sub = max(1, math.ceil(dt / self._dt_max - 1e-9))
-        x = self._x.copy()
-        _advance(x, self._time, self._u, u, dt, n_sub, self._mats, self._vec, self._pushes,
-                 self._masses)
-        if not np.all(np.isfinite(x)):
-            raise SimulationDiverged(f"NominalPlant: non-finite state at t = {self._time + dt:.6g} s")
-        self._x, self._u = x, u
-        self._time += dt
-        return x[:3].copy()
+        if not plant_step(self._mats, self._vec, self._pushes, self._masses, self._state, u, dt,
+                          substeps(dt, self._dt_max), self._ws):
+            raise diverged(self.time + dt)
+        return self._x[:3].copy()
 
     @property
     def position(self) -> np.ndarray:
@@ -469,7 +531,9 @@ class NominalPlant(Plant):
         Their centroid is P when the offsets have zero mean (the default triangle).
         """
         self._require_reset()
-        return self._x[:3] + self._offsets
+        out = np.empty((3, 3))
+        plant_markers(self._state, self._offsets, out)
+        return out
 
     def acceleration(self, t: float, P, P_dot, u) -> np.ndarray:
         """True P'' (mm/s^2) at time t (s) for P (mm), P' (mm/s) and u (rad): the plant's right-hand side."""

@@ -1,4 +1,11 @@
-"""The multi-rate closed loop: servo model -> plant -> motion capture -> controller, in Python.
+"""The multi-rate closed loop: servo model -> plant -> motion capture -> controller.
+
+Engines. When every component has a compiled kernel (the nominal plant, the servo models, the
+motion capture, the controllers of :mod:`softtripod.control` with a homogeneous-family
+differentiator), :func:`run_closed_loop` composes their kernels into one compiled loop
+(:mod:`softtripod.simulation.compiled_loop`); otherwise (a plant written in Python such as the FEM
+plant, a controller or differentiator of one's own) it steps the components from Python. Both
+engines call the same kernels in the same order on the same grid and give the same record.
 
 Timing. The loop runs on a grid of step ``dt_s`` (default: a tenth of the frame period). The servo
 and the plant advance by exactly ``dt_s`` each step, so a plant may reuse factorisations. Frame k
@@ -32,17 +39,20 @@ import numpy as np
 
 from .._validation import as_vector, check_positive
 from ..control.base import Controller
-from ..errors import ResourceLimitError, SofttripodError
+from ..errors import ParameterError, ParameterTypeError, ResourceLimitError, SofttripodError
 from .mocap import MotionCapture, MotionCaptureConfig
 from .plant import Plant
 from .record import RunResult
 from .references import Reference
 from .servo import ServoConfig, ServoModel
 
-__all__ = ["run_closed_loop", "LoopTiming", "U_FEEDBACK_MODES", "RunEstimate", "estimate_run",
-           "MAX_RUN_BYTES", "MAX_TIME_STEPS"]
+__all__ = ["run_closed_loop", "LoopTiming", "U_FEEDBACK_MODES", "ENGINES", "RunEstimate",
+           "estimate_run", "MAX_RUN_BYTES", "MAX_TIME_STEPS", "compiled_engine_supported"]
 
 U_FEEDBACK_MODES = ("replica", "true", "command")
+#: Engines of :func:`run_closed_loop`: compiled when every component has a kernel ("auto"), or
+#: always ("compiled": an error otherwise), or the Python loop ("python").
+ENGINES = ("auto", "compiled", "python")
 
 #: Largest estimated memory of a run's arrays and records that :meth:`RunEstimate.check` allows, bytes (2 GiB).
 MAX_RUN_BYTES = 2 * 1024 ** 3
@@ -155,7 +165,7 @@ def estimate_run(duration_s: float, frame_rate_hz: float, control_rate_hz: float
     plant_substeps : int
         Plant integration sub-steps per grid step (>= 1).
     engine : {"python", "compiled"}
-        :func:`run_closed_loop` or :func:`~softtripod.simulation.fast_loop.run_closed_loop_fast`.
+        The engine of :func:`run_closed_loop` (see :data:`ENGINES`).
 
     Returns
     -------
@@ -165,10 +175,10 @@ def estimate_run(duration_s: float, frame_rate_hz: float, control_rate_hz: float
     duration_s = check_positive(duration_s, "duration_s", owner)
     frame_rate_hz = check_positive(frame_rate_hz, "frame_rate_hz", owner)
     if engine not in _BYTES_PER_GRID_STEP:
-        raise ValueError(f"The 'engine' parameter of {owner} must be one of "
+        raise ParameterError(f"The 'engine' parameter of {owner} must be one of "
                          f"{', '.join(_BYTES_PER_GRID_STEP)}; got {engine!r}")
     if isinstance(plant_substeps, bool) or not isinstance(plant_substeps, int) or plant_substeps < 1:
-        raise ValueError(f"The 'plant_substeps' parameter of {owner} must be an integer >= 1; "
+        raise ParameterError(f"The 'plant_substeps' parameter of {owner} must be an integer >= 1; "
                          f"got {plant_substeps!r}")
     dt = 0.1 / frame_rate_hz if dt_s is None else check_positive(dt_s, "dt_s", owner)
     # floats throughout: a mistaken setting (1e9 Hz, 1e9 s) must give a number, not an allocation
@@ -195,8 +205,8 @@ def _as_servo(servo) -> ServoModel:
         return ServoModel(servo)
     if isinstance(servo, ServoModel):
         return servo
-    raise TypeError(f"The 'servo' parameter of run_closed_loop must be a ServoModel or ServoConfig; "
-                    f"got {type(servo).__name__}")
+    raise ParameterTypeError(f"The 'servo' parameter of run_closed_loop must be a ServoModel or "
+                             f"ServoConfig; got {type(servo).__name__}")
 
 
 def _as_mocap(mocap) -> MotionCapture:
@@ -206,8 +216,8 @@ def _as_mocap(mocap) -> MotionCapture:
         return MotionCapture(mocap)
     if isinstance(mocap, MotionCapture):
         return mocap
-    raise TypeError(f"The 'mocap' parameter of run_closed_loop must be a MotionCapture or "
-                    f"MotionCaptureConfig; got {type(mocap).__name__}")
+    raise ParameterTypeError(f"The 'mocap' parameter of run_closed_loop must be a MotionCapture "
+                             f"or MotionCaptureConfig; got {type(mocap).__name__}")
 
 
 class LoopTiming:
@@ -234,7 +244,7 @@ class LoopTiming:
         frame_period = 1.0 / check_positive(frame_rate_hz, "frame_rate_hz", owner)
         self.dt_s = frame_period / 10.0 if dt_s is None else check_positive(dt_s, "dt_s", owner)
         if self.dt_s > frame_period * (1 + 1e-9):
-            raise ValueError(f"The 'dt_s' parameter of {owner} must not exceed the frame period "
+            raise ParameterError(f"The 'dt_s' parameter of {owner} must not exceed the frame period "
                              f"{frame_period:.6g} s; got {dt_s!r}")
         self.n_steps = int(round(self.duration_s / self.dt_s))
         n_frames = int(math.floor(self.duration_s / frame_period + 1e-9)) + 1
@@ -246,7 +256,7 @@ class LoopTiming:
         else:
             period = 1.0 / check_positive(control_rate_hz, "control_rate_hz", owner)
             if period < self.dt_s * (1 - 1e-9):
-                raise ValueError(f"The 'control_rate_hz' parameter of {owner} must not exceed "
+                raise ParameterError(f"The 'control_rate_hz' parameter of {owner} must not exceed "
                                  f"1 / dt_s = {1 / self.dt_s:.6g} Hz; got {control_rate_hz!r}")
             n_ticks = int(math.floor(self.duration_s / period + 1e-9)) + 1
             self.tick_steps = np.unique(np.round(np.arange(n_ticks) * period / self.dt_s).astype(np.int64))
@@ -294,17 +304,40 @@ class _Log:
                          diagnostics=diagnostics, meta=meta)
 
 
-def _meta(dt, L, control_rate_hz, timing, frames, dropped, u_feedback, servo, reference) -> dict:
+def _meta(dt, L, control_rate_hz, timing, frames, dropped, u_feedback, servo, reference,
+          engine) -> dict:
     return {"dt_s": dt, "latency_steps": L, "control_rate_hz": control_rate_hz,
             "rate_hz": timing.rate_hz, "frames": frames, "frames_dropped": dropped,
             "u_feedback": u_feedback, "u_min": servo.config.u_min, "u_max": servo.config.u_max,
-            "step_times": reference.step_times(), "duration_s": timing.duration_s}
+            "step_times": reference.step_times(), "duration_s": timing.duration_s,
+            "engine": engine}
+
+
+def compiled_engine_supported(plant, controller) -> bool:
+    """Whether :func:`run_closed_loop` can compose compiled kernels for this plant and controller.
+
+    True for a :class:`~softtripod.simulation.nominal_plant.NominalPlant` and any controller of
+    :mod:`softtripod.control` whose differentiator (if it has one) belongs to the homogeneous
+    family; the servo and motion-capture models always have kernels.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    controller : Controller
+        The controller.
+    """
+    from .nominal_plant import NominalPlant
+    from ..control._common import LimitedController
+    return (type(plant).step is NominalPlant.step and isinstance(plant, NominalPlant)
+            and isinstance(controller, LimitedController) and controller.has_kernel())
 
 
 def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, duration_s: float,
                     servo=None, mocap=None, control_rate_hz: float | None = None,
                     dt_s: float | None = None, u0=None, u_feedback: str = "replica",
-                    progress: Callable[[float, float], None] | None = None) -> RunResult:
+                    progress: Callable[[float, float], None] | None = None,
+                    engine: str = "auto") -> RunResult:
     """Simulate the closed loop for ``duration_s`` seconds and return the tidy record.
 
     Parameters
@@ -330,12 +363,17 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, 
     u_feedback : {"replica", "true", "command"}
         Source of the controller's ``u_applied`` (see the module notes).
     progress : callable(done_s, total_s), optional
-        Called about a hundred times during the run, and once at the end.
+        Called about a hundred times during the run, the last time at the end.
+    engine : {"auto", "compiled", "python"}
+        "auto" (default): the compiled loop when :func:`compiled_engine_supported`, else the
+        Python loop; "compiled": the compiled loop or an error; "python": the Python loop. Both
+        give the same record.
 
     Returns
     -------
     RunResult
-        One row per controller update; ``meta`` has the timing and frame counts.
+        One row per controller update; ``meta`` has the timing, the frame counts and the
+        ``engine`` used.
 
     Raises
     ------
@@ -345,16 +383,25 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, 
     """
     owner = "run_closed_loop"
     if not isinstance(plant, Plant):
-        raise TypeError(f"The 'plant' parameter of {owner} must be a Plant; got {type(plant).__name__}")
+        raise ParameterTypeError(f"The 'plant' parameter of {owner} must be a Plant; "
+                                 f"got {type(plant).__name__}")
     if not isinstance(controller, Controller):
-        raise TypeError(f"The 'controller' parameter of {owner} must be a Controller; "
-                        f"got {type(controller).__name__}")
+        raise ParameterTypeError(f"The 'controller' parameter of {owner} must be a Controller; "
+                                 f"got {type(controller).__name__}")
     if not isinstance(reference, Reference):
-        raise TypeError(f"The 'reference' parameter of {owner} must be a Reference; "
-                        f"got {type(reference).__name__}")
+        raise ParameterTypeError(f"The 'reference' parameter of {owner} must be a Reference; "
+                                 f"got {type(reference).__name__}")
     if u_feedback not in U_FEEDBACK_MODES:
-        raise ValueError(f"The 'u_feedback' parameter of {owner} must be one of "
-                         f"{', '.join(U_FEEDBACK_MODES)}; got {u_feedback!r}")
+        raise ParameterError(f"The 'u_feedback' parameter of {owner} must be one of "
+                             f"{', '.join(U_FEEDBACK_MODES)}; got {u_feedback!r}")
+    if engine not in ENGINES:
+        raise ParameterError(f"The 'engine' parameter of {owner} must be one of "
+                             f"{', '.join(ENGINES)}; got {engine!r}")
+    compiled = engine != "python" and compiled_engine_supported(plant, controller)
+    if engine == "compiled" and not compiled:
+        raise ParameterError(f"The compiled engine of {owner} needs a NominalPlant and a controller "
+                             f"of softtripod.control with a homogeneous-family differentiator; got "
+                             f"{type(plant).__name__} and {type(controller).__name__}")
     servo, mocap = _as_servo(servo), _as_mocap(mocap)
     u0 = np.zeros(3) if u0 is None else as_vector(u0, "u0", owner, 3)
     mocap.reset()
@@ -362,9 +409,17 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, 
                         dt_s)
     dt, n_steps, L = timing.dt_s, timing.n_steps, timing.latency_steps
     u_now = servo.reset(u0)
+    plant.reset(u_now)
+    if compiled:
+        from . import compiled_loop
+
+        def meta(frames, dropped):
+            return _meta(dt, L, control_rate_hz, timing, frames, dropped, u_feedback, servo,
+                         reference, "compiled")
+        return compiled_loop.run(plant, controller, plant.kernel(), reference, timing, servo,
+                                 mocap, u0, u_feedback, progress, meta)
     replica = ServoModel(servo.config.replica())
     replica.reset(u0)
-    plant.reset(u_now)
     command = u_now.copy()
 
     # Angle histories indexed by grid step, for the angle at a frame's capture.
@@ -431,7 +486,7 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, 
     except SofttripodError as exc:
         # nothing is lost: the rows recorded so far travel with the error
         exc.partial_result = log.result(_meta(dt, L, control_rate_hz, timing, frames, dropped,
-                                              u_feedback, servo, reference))
+                                              u_feedback, servo, reference, "python"))
         raise
     return log.result(_meta(dt, L, control_rate_hz, timing, frames, dropped, u_feedback, servo,
-                            reference))
+                            reference, "python"))

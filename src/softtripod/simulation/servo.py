@@ -30,7 +30,7 @@ import numba
 import numpy as np
 
 from .._validation import as_array, as_vector, check_positive
-from ..errors import NotResetError, ServoLimitError, ShapeError
+from ..errors import NotResetError, ParameterError, ParameterTypeError, ServoLimitError, ShapeError
 from ..model.angles import _FLOOR_EPS_DEG, REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD
 
 __all__ = ["ServoConfig", "ServoModel", "servo_response"]
@@ -78,7 +78,7 @@ class ServoConfig:
         owner = "ServoConfig"
         lo, hi = (float(v) for v in self.range_rad)
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ValueError(f"The 'range_rad' parameter of {owner} must be (min, max) with "
+            raise ParameterError(f"The 'range_rad' parameter of {owner} must be (min, max) with "
                              f"min < max; got {self.range_rad!r}")
         object.__setattr__(self, "range_rad", (lo, hi))
         for name, positive in (("rate_max_rad_s", True), ("resolution_rad", False),
@@ -87,7 +87,7 @@ class ServoConfig:
             bad = not math.isfinite(value) or (value <= 0 if positive else value < 0)
             if bad:
                 rel = "> 0" if positive else ">= 0"
-                raise ValueError(f"The '{name}' parameter of {owner} must be {rel}; got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be {rel}; got {value!r}")
             object.__setattr__(self, name, value)
 
     @property
@@ -208,6 +208,20 @@ def _advance_with(angle, target, dt, prm, decay):
         angle[i] = target[i] - sgn * mag
 
 
+#: State record of the three servos: the arm angles and the last target (clamped and on the grid),
+#: rad.
+STATE = np.dtype([("angle", np.float64, 3), ("target", np.float64, 3)], align=True)
+
+
+@numba.njit(cache=True)
+def servo_step(prm, st, command, dt, decay):
+    """Receive ``command`` (rad) and move for ``dt`` s: the target is the command clamped and put
+    on the grid, the angles advance towards it exactly. ``decay`` = :func:`_decay` (dt, prm)."""
+    s = st[0]
+    _quantise(command, prm, s.target)
+    _advance_with(s.angle, s.target, dt, prm, decay)
+
+
 @numba.njit(cache=True)
 def _response(commands, dt, prm, u0, out):
     """Batch kernel: ``out[k]`` = angle after holding ``commands[k]`` for ``dt``."""
@@ -256,12 +270,22 @@ class ServoModel:
         if self.config is None:
             self.config = ServoConfig()
         if not isinstance(self.config, ServoConfig):
-            raise TypeError(f"The 'config' parameter of ServoModel must be a ServoConfig; "
-                            f"got {type(self.config).__name__}")
+            raise ParameterTypeError(f"The 'config' parameter of ServoModel must be a ServoConfig; "
+                                     f"got {type(self.config).__name__}")
         self._prm = self.config.params()
-        self._angle = _check_u0(u0, self.config, "ServoModel.reset")
-        self._target = self._angle.copy()
+        state = np.zeros(1, STATE)
+        state["angle"] = _check_u0(u0, self.config, "ServoModel.reset")
+        state["target"] = state["angle"]
+        self._state = state
+        self._angle = state["angle"][0]
+        self._target = state["target"][0]
         return self._angle.copy()
+
+    def kernel(self) -> tuple[np.ndarray, np.ndarray]:
+        """(parameters (8,) as :meth:`ServoConfig.params`, state record) of :func:`servo_step`,
+        owned by this servo (after :meth:`reset`)."""
+        self._require_reset()
+        return self._prm, self._state
 
     def _require_reset(self):
         if not hasattr(self, "_angle"):
@@ -296,9 +320,8 @@ class ServoModel:
         command = as_vector(command_rad, "command_rad", "ServoModel.step", 3)
         dt = float(dt)
         if not (math.isfinite(dt) and dt >= 0.0):
-            raise ValueError(f"The 'dt' parameter of ServoModel.step must be >= 0; got {dt!r}")
-        _quantise(command, self._prm, self._target)
-        _advance(self._angle, self._target, dt, self._prm)
+            raise ParameterError(f"The 'dt' parameter of ServoModel.step must be >= 0; got {dt!r}")
+        servo_step(self._prm, self._state, np.ascontiguousarray(command), dt, _decay(dt, self._prm))
         return self._angle.copy()
 
 
