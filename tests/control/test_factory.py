@@ -83,3 +83,20 @@ def test_default_output_range_is_the_servos(paper_model, table):
         seen = np.asarray(seen)
         assert np.all(seen >= U_MIN_RAD - 1e-12) and np.all(seen <= U_MAX_RAD + 1e-12)
         assert np.isclose(seen.min(), U_MIN_RAD) or np.isclose(seen.max(), U_MAX_RAD)
+
+
+def test_the_default_controller_settles_a_step_on_the_default_runner():
+    # defaults only: the proposed controller's table, its default differentiator, the runner's
+    # default servo and motion capture (120 Hz, 5 ms, 0.2 mm marker noise)
+    from softtripod.simulation import NominalPlant, StepReference, run_closed_loop, synthetic_model
+
+    model = synthetic_model()
+    plant = NominalPlant(model)
+    P0 = plant.reset()
+    reference = StepReference([(0.5, P0 + [0.0, 5.0, 0.0])], initial_mm=P0)
+    result = run_closed_loop(plant, build_controller({"kind": "proposed"}, model, 120.0),
+                             reference, 4.0)
+    metrics = result.metrics(band_mm=0.5)
+    assert metrics["settling_time_s"] is not None and metrics["settling_time_s"] < 2.0
+    late = result.t > 3.0
+    assert np.abs(result.P_true[late] - result.reference[late, 0]).max() < 0.5   # mm

@@ -88,8 +88,9 @@ class ProposedConfig:
         ``U_MIN_RAD`` and ``U_MAX_RAD``, the servos' range (-30.14 to +84.28 deg).
     rate_max : float or 3 floats, optional
         Command rate limit, rad/s.
-    differentiator : dict
-        Table for :func:`softtripod.estimation.build_differentiator` (order >= 2).
+    differentiator : dict, optional
+        Table for :func:`softtripod.estimation.build_differentiator` (order >= 2); default
+        :data:`softtripod.estimation.config.DEFAULT_DIFFERENTIATOR`.
     """
 
     settling_time_s: Axis = 0.4
@@ -168,8 +169,9 @@ class SMCConfig:
         ``U_MIN_RAD`` and ``U_MAX_RAD``, the servos' range (-30.14 to +84.28 deg).
     rate_max : float or 3 floats, optional
         Command rate limit, rad/s.
-    differentiator : dict
-        Table for :func:`softtripod.estimation.build_differentiator` (order >= 1).
+    differentiator : dict, optional
+        Table for :func:`softtripod.estimation.build_differentiator` (order >= 1); default
+        :data:`softtripod.estimation.config.DEFAULT_DIFFERENTIATOR`.
     """
 
     settling_time_s: Axis = 0.4
@@ -241,8 +243,9 @@ def _pick(explicit, rule):
 
 
 def _differentiator(table, dt: float, path: str):
-    from ..estimation.config import build_differentiator
-    return build_differentiator({} if table is None else table, dt, f"{path}.differentiator")
+    from ..estimation.config import DEFAULT_DIFFERENTIATOR, build_differentiator
+    return build_differentiator(DEFAULT_DIFFERENTIATOR if table is None else table, dt,
+                                f"{path}.differentiator")
 
 
 def _check_sampled(kp, kd, dt: float, path: str) -> None:

@@ -6,13 +6,20 @@ import dataclasses
 from typing import Literal
 
 from ..config import from_dict
-from ..errors import ConfigError
+from ..errors import ConfigError, ParameterError
 from .high_gain import HighGainDifferentiator
 from .homd import HOMDDifferentiator
 from .homogeneous import HomogeneousDifferentiator
 from .levant import LevantDifferentiator
 
-__all__ = ["DifferentiatorConfig", "build_differentiator", "METHODS"]
+__all__ = ["DifferentiatorConfig", "build_differentiator", "METHODS", "DEFAULT_DIFFERENTIATOR"]
+
+#: The differentiator of a controller table without one: high-gain (the paper's (4)-(6)), order 2,
+#: epsilon 0.03 s, exact scheme. With the runner's default motion capture (120 Hz, 0.2 mm noise)
+#: the default proposed controller settles a 5 mm step on the synthetic plant, where Levant's
+#: differentiator, whose P'' passes more of that noise, leaves it unsettled
+#: (tests/control/test_factory.py).
+DEFAULT_DIFFERENTIATOR = {"method": "high-gain", "epsilon": 0.03}
 
 #: Families and the parameters each one accepts (besides order and scheme).
 METHODS = {
@@ -63,11 +70,11 @@ class DifferentiatorConfig:
     def __post_init__(self):
         for name in ("L", "alpha", "epsilon", "scale", "lambdas"):
             if getattr(self, name) is not None and name not in METHODS[self.method]:
-                raise ValueError(f"'{name}' is not a parameter of method '{self.method}' "
+                raise ParameterError(f"'{name}' is not a parameter of method '{self.method}' "
                                  f"(it takes {', '.join(METHODS[self.method])})")
         for name in _REQUIRED[self.method]:
             if getattr(self, name) is None:
-                raise ValueError(f"method '{self.method}' needs '{name}'")
+                raise ParameterError(f"method '{self.method}' needs '{name}'")
         # Building checks every value (ranges, Hurwitz gains) now rather than at first use.
         self.build(1.0)._compile()
 
@@ -116,7 +123,7 @@ def build_differentiator(table: dict, dt: float,
     config = from_dict(DifferentiatorConfig, table, path)
     try:
         differentiator = config.build(dt)
-        differentiator._compile()
+        differentiator.validate()
     except ValueError as exc:
         raise ConfigError(f"invalid '{path}': {exc}") from exc
     return differentiator

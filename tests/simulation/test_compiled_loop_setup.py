@@ -1,11 +1,11 @@
-"""The compiled loop's setup shortcuts: batch marker draws, one reference grid, reused work arrays."""
+"""The compiled engine's setup shortcuts: batch marker draws, one reference grid, reused work arrays."""
 
 import numpy as np
 import pytest
 
 from softtripod.control.factory import build_controller
 from softtripod.model.angles import U_MAX_RAD, U_MIN_RAD
-from softtripod.simulation.fast_loop import _references, run_closed_loop_fast
+from softtripod.simulation.compiled_loop import _references
 from softtripod.simulation.mocap import MotionCapture, MotionCaptureConfig
 from softtripod.simulation.nominal_plant import NominalPlant, synthetic_model
 from softtripod.simulation.references import PaperTrajectory, StepReference
@@ -77,43 +77,43 @@ def test_draw_markers_rejects_a_wrong_out():
 def test_references_match_direct_evaluation(cap_steps, latency):
     ref = PaperTrajectory(amplitude_mm=(2.0, 3.0, 1.0))
     dt = 1e-3
-    values, rows = _references(ref, cap_steps, latency, dt)
-    assert rows.shape == (2, cap_steps.size) and rows.dtype == np.int64
-    np.testing.assert_array_equal(values[rows[0]], ref.evaluate_many(cap_steps * dt))
-    np.testing.assert_array_equal(values[rows[1]], ref.evaluate_many((cap_steps + latency) * dt))
+    refs = _references(ref, cap_steps, cap_steps + latency, dt)
+    assert refs.at_capture.dtype == np.int64 and refs.at_update.shape == (cap_steps.size,)
+    np.testing.assert_array_equal(refs.values[refs.at_capture], ref.evaluate_many(cap_steps * dt))
+    np.testing.assert_array_equal(refs.values[refs.at_update],
+                                  ref.evaluate_many((cap_steps + latency) * dt))
 
 
 def test_dense_grid_run_equals_general_runner():
     plant, ctrl, ref = _parts()
     general = run_closed_loop(plant, ctrl, ref, 0.4, servo=ServoConfig(), mocap=MOCAP, dt_s=1e-3,
-                              u0=U0)
+                              u0=U0, engine="python")
     plant, ctrl, ref = _parts()
-    fast = run_closed_loop_fast(plant, ctrl, ref, 0.4, servo=ServoConfig(), mocap=MOCAP,
-                                dt_s=1e-3, u0=U0)
+    fast = run_closed_loop(plant, ctrl, ref, 0.4, servo=ServoConfig(), mocap=MOCAP,
+                           dt_s=1e-3, u0=U0, engine="compiled")
     assert len(fast) == len(general) == 396
     for name in ("t", "P_true", "P_meas", "reference", "u_cmd", "u_applied", "u_feedback"):
-        np.testing.assert_allclose(getattr(fast, name), getattr(general, name), rtol=0, atol=1e-9,
-                                   err_msg=name)
+        np.testing.assert_array_equal(getattr(fast, name), getattr(general, name), err_msg=name)
     assert np.isnan(fast.diagnostics["d_hat"][0]).all()
     assert np.isfinite(fast.diagnostics["d_hat"][1:]).all()
 
 
 def test_reused_work_arrays_do_not_leak_between_runs():
     plant, ctrl, ref = _parts()
-    first = run_closed_loop_fast(plant, ctrl, ref, 0.3, mocap=MOCAP, dt_s=1e-3, u0=U0)
+    first = run_closed_loop(plant, ctrl, ref, 0.3, mocap=MOCAP, dt_s=1e-3, u0=U0)
     # a longer run with other noise in between, then the first one again
     plant, ctrl, ref = _parts()
-    run_closed_loop_fast(plant, ctrl, ref, 0.5, mocap=MotionCaptureConfig(
+    run_closed_loop(plant, ctrl, ref, 0.5, mocap=MotionCaptureConfig(
         rate_hz=1000.0, latency_s=0.005, noise_mm=0.5, seed=1), dt_s=1e-3, u0=U0)
     nested = []
 
     def progress(done_s, total_s):
         if not nested:      # a run inside another's callback gets its own work arrays
             p, c, r = _parts()
-            nested.append(run_closed_loop_fast(p, c, r, 0.3, mocap=MOCAP, dt_s=1e-3, u0=U0))
+            nested.append(run_closed_loop(p, c, r, 0.3, mocap=MOCAP, dt_s=1e-3, u0=U0))
 
     plant, ctrl, ref = _parts()
-    again = run_closed_loop_fast(plant, ctrl, ref, 0.3, mocap=MOCAP, dt_s=1e-3, u0=U0,
+    again = run_closed_loop(plant, ctrl, ref, 0.3, mocap=MOCAP, dt_s=1e-3, u0=U0,
                                  progress=progress)
     for other in (again, nested[0]):
         np.testing.assert_array_equal(other.P_true, first.P_true)
