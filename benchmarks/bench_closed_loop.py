@@ -1,7 +1,8 @@
 """Benchmark: a 10 s closed loop at 1 kHz on the nominal plant, three ways, side by side.
 
-1. ``run_closed_loop_fast`` (the compiled loop of softtripod.simulation.fast_loop);
-2. ``run_closed_loop`` (the general Python runner, any Plant / any Controller), for information;
+1. ``run_closed_loop`` (its compiled engine: the components' kernels composed in one loop);
+2. ``run_closed_loop(engine="python")`` (the same kernels stepped from Python, the engine of a
+   plant without a kernel such as the FEM plant), for information;
 3. the same loop written as a discrete-time ``control.NonlinearIOSystem`` and simulated with
    python-control's ``input_output_response`` (the comparison named by the goal: >= 300x).
 
@@ -26,7 +27,6 @@ import numpy as np
 
 import control
 from softtripod.control.factory import build_controller
-from softtripod.simulation.fast_loop import run_closed_loop_fast
 from softtripod.model.angles import quantize_u
 from softtripod.simulation.mocap import MotionCapture, MotionCaptureConfig
 from softtripod.simulation.nominal_plant import NominalPlant, synthetic_model
@@ -42,7 +42,8 @@ UNC = UncertaintyConfig(stiffness_scale=1.1, damping_scale=0.7, input_scale=(0.9
 SERVO = ServoConfig()
 MOCAP = MotionCaptureConfig(rate_hz=1000.0, latency_s=LATENCY_STEPS * DT, noise_mm=0.05, seed=7)
 U0 = np.zeros(3)                                    # the kit's rest pose (model.angles)
-TABLE = {"kind": "proposed", "Kp": 400.0, "Kd": 40.0, "d_filter_s": 0.03,
+# the paper's form of the law (input_aware false, d_hat filtered), which the NumPy twin implements
+TABLE = {"kind": "proposed", "Kp": 400.0, "Kd": 40.0, "d_filter_s": 0.03, "input_aware": False,
          "u_min": SERVO.u_min, "u_max": SERVO.u_max,
          "differentiator": {"method": "high-gain", "epsilon": 0.004, "scheme": "euler"}}
 
@@ -50,8 +51,6 @@ TABLE = {"kind": "proposed", "Kp": 400.0, "Kd": 40.0, "d_filter_s": 0.03,
 def parts():
     plant = NominalPlant(MODEL, UNC, internal_dt=DT)
     controller = build_controller(TABLE, MODEL, 1.0 / DT)
-    if getattr(controller, "input_aware", False):   # the paper's form of the law
-        controller.input_aware = False
     P0 = plant.reset(U0)
     ref = StepReference([(0.5, P0 + [0.0, -10.0, 0.0])], initial_mm=P0)
     return plant, controller, ref
@@ -167,16 +166,17 @@ def run_python_control(prebuilt=None):
     return T, np.asarray(resp.outputs).T
 
 
+# u_applied is the servo's own angle at the capture (u_feedback "true"), as in the NumPy twin
 def run_fast(prebuilt=None):
     plant, controller, ref = parts() if prebuilt is None else prebuilt
-    return run_closed_loop_fast(plant, controller, ref, DURATION_S, servo=SERVO, mocap=MOCAP,
-                                dt_s=DT, u0=U0)
+    return run_closed_loop(plant, controller, ref, DURATION_S, servo=SERVO, mocap=MOCAP, dt_s=DT,
+                           u0=U0, u_feedback="true")
 
 
 def run_general(prebuilt=None):
     plant, controller, ref = parts() if prebuilt is None else prebuilt
     return run_closed_loop(plant, controller, ref, DURATION_S, servo=SERVO, mocap=MOCAP, dt_s=DT,
-                           u0=U0)
+                           u0=U0, u_feedback="true", engine="python")
 
 
 def timings_ns(fn, repeats: int) -> list[int]:
@@ -193,6 +193,7 @@ def timings_ns(fn, repeats: int) -> list[int]:
 
 def main() -> None:
     fast = run_fast()                      # compile / load the numba cache outside the timings
+    assert fast.meta["engine"] == "compiled"
     T, P_pc = run_python_control()
     general = run_general()
     rows = np.round(fast.t / DT).astype(int)
@@ -208,15 +209,15 @@ def main() -> None:
     m = fast.metrics(band_mm=0.5)
     print(f"closed loop: {DURATION_S:.0f} s at {1 / DT:.0f} Hz, {len(fast)} controller updates, "
           f"10 mm step settles in {m['settling_time_s']:.3f} s")
-    print(f"compiled loop (run_closed_loop_fast):     {t_fast / 1e6:10.2f} ms  (median of 21)")
-    print(f"general runner (run_closed_loop):         {t_general / 1e6:10.2f} ms  (median of 3)")
+    print(f"run_closed_loop (compiled engine):        {t_fast / 1e6:10.2f} ms  (median of 21)")
+    print(f"run_closed_loop(engine='python'):         {t_general / 1e6:10.2f} ms  (median of 3)")
     print(f"python-control input_output_response:    {t_pc / 1e6:10.2f} ms  (median of 3)")
     print(f"ratio python-control / compiled: {t_pc / t_fast:8.1f}x   (medians; goal >= 300x)")
     print(f"  best runs: compiled {min(fast_t) / 1e6:.2f} ms, python-control {min(pc_t) / 1e6:.2f} ms, "
           f"ratio {min(pc_t) / min(fast_t):.1f}x")
-    print(f"ratio general runner / compiled: {t_general / t_fast:8.1f}x")
+    print(f"ratio python engine / compiled: {t_general / t_fast:8.1f}x")
     print(f"max |P_true difference| compiled vs python-control: {diff_pc:.3e} mm")
-    print(f"max |P_true difference| compiled vs general runner: {diff_general:.3e} mm")
+    print(f"max |P_true difference| compiled vs python engine: {diff_general:.3e} mm")
 
 
 if __name__ == "__main__":
