@@ -2,7 +2,8 @@
 
 Goal: at most 5 us per step of the proposed controller. Printed for each controller: the median
 step time, and its ratio to the goal; for the proposed controller also the differentiator's own
-step, measured side by side in the same run, so the law's share is visible.
+step from Python, measured side by side in the same run (the controller calls the
+differentiator's kernel from inside its own, so its step costs less than the two steps added).
 
 Run: python benchmarks/bench_controller.py
 """
@@ -58,10 +59,10 @@ def main() -> None:
     g_adrc = adrc_gains(0.4)
     limits = {"u_min": -1.0, "u_max": 2.0, "rate_max": 10.0}
     controllers = {
-        "proposed (Levant exact + (9) + (10))": CompensatingController(
-            model, levant(), kp, kd, d_filter_s=0.03, **limits),
-        "proposed, input-aware": CompensatingController(
-            model, levant(), kp, kd, input_aware=True, **limits),
+        "proposed (Levant exact + (9) + (10), input-aware)": CompensatingController(
+            model, levant(), kp, kd, **limits),
+        "proposed, paper form (d_hat filter)": CompensatingController(
+            model, levant(), kp, kd, input_aware=False, d_filter_s=0.03, **limits),
         "pid": PIDController(model, g_pid["Kp"], g_pid["Ki"], g_pid["Kd"], g_pid["tau_f"], **limits),
         "smc (Levant exact)": SlidingModeController(model, levant(), g_smc["lam"], g_smc["K"],
                                                     g_smc["phi"], **limits),
@@ -78,7 +79,7 @@ def main() -> None:
         us = _median_step_us(lambda k, c=c: c.step(y[k + 1], t[k], ref, ua))
         print(f"{name:48s} {us:7.2f} us   x{us / GOAL_US:5.2f}")
     # Batch path: replay of a 20 000-sample record, per sample, against stepping the same record.
-    fresh = CompensatingController(model, levant(), kp, kd, d_filter_s=0.03, **limits)
+    fresh = CompensatingController(model, levant(), kp, kd, **limits)
     refs = np.zeros((n, 3, 3))
     U = np.zeros((n, 3))
     reps = []
@@ -92,8 +93,8 @@ def main() -> None:
     print(f"{'proposed replay (batch), per sample':48s} {rep:7.2f} us   x{rep / GOAL_US:5.2f}"
           f"   ({step_us / rep:.1f} x faster than step)")
     # The proposed controller's own share (law + estimator + checks) beside its differentiator.
-    c = controllers["proposed (Levant exact + (9) + (10))"]
-    print(f"{'proposed minus differentiator (law + (9))':48s} "
+    c = controllers["proposed (Levant exact + (9) + (10), input-aware)"]
+    print(f"{'proposed minus differentiator step':48s} "
           f"{_median_step_us(lambda k: c.step(y[k + 1], t[k] + 100.0, ref, ua)) - diff_us:7.2f} us")
 
 

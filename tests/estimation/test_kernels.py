@@ -4,7 +4,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from softtripod.estimation import HighGainDifferentiator
-from softtripod.estimation._kernels import ackermann_basis, pack_parameters
+from softtripod.estimation.kernels import ackermann_basis, pack_parameters
 from softtripod.estimation.gains import gain_polynomial_roots
 
 
@@ -55,7 +55,7 @@ def test_parameters_pair_conjugate_roots():
 
 def test_backward_difference_map_turns_backward_differences_into_derivatives(rng):
     # for a polynomial of degree <= n, z_j = nabla^j y_k / tau^j and M z gives y^(i)(t_k) exactly
-    from softtripod.estimation._kernels import backward_difference_map
+    from softtripod.estimation.kernels import backward_difference_map
 
     order, tau = 3, 0.1
     coef = rng.standard_normal(order + 1)

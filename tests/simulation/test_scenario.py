@@ -129,11 +129,13 @@ def test_compiled_engine_gives_the_same_run():
     assert compiled.meta["engine"] == "compiled" and python.meta["engine"] == "python"
     np.testing.assert_allclose(compiled.P_true, python.P_true, atol=1e-9)
     np.testing.assert_allclose(compiled.u_cmd, python.u_cmd, atol=1e-9)
-    data["run"]["engine"] = "compiled"
-    data["controller"] = {"kind": "pid"}
+    data["controller"] = {"kind": "pid"}     # every controller has a kernel
     data.pop("differentiator")
-    with pytest.raises(ConfigError, match="run.engine"):
-        run_scenario(Scenario.from_dict(data, base_dir=EXAMPLES))
+    compiled = run_scenario(Scenario.from_dict(data, base_dir=EXAMPLES))
+    data["run"]["engine"] = "python"
+    python = run_scenario(Scenario.from_dict(data, base_dir=EXAMPLES))
+    assert compiled.meta["engine"] == "compiled"
+    np.testing.assert_array_equal(compiled.u_cmd, python.u_cmd)
     data["run"]["engine"] = "jit"
     with pytest.raises(ConfigError, match="'run.engine' must be one of"):
         Scenario.from_dict(data, base_dir=EXAMPLES)

@@ -10,7 +10,7 @@ import numpy as np
 from .._validation import as_array
 from ..errors import (NonFiniteError, NotResetError, ParameterError, ParameterTypeError,
                       ShapeError, SimulationDiverged)
-from . import _kernels as K
+from . import kernels as K
 from .base import Controller
 from .gains import _per_axis
 
@@ -48,7 +48,7 @@ def mat33(value, name: str, owner: str) -> np.ndarray:
 
 
 class ControllerKernel(NamedTuple):
-    """The records a compiled loop steps with :func:`softtripod.control._kernels.controller_step`.
+    """The records a compiled loop steps with :func:`softtripod.control.kernels.controller_step`.
 
     The arrays are the controller's own (and its differentiator's): stepping them in place is
     stepping the controller. ``raise_for_status(status, t)`` raises the controller's error for a

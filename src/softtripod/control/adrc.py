@@ -21,7 +21,7 @@ import numpy as np
 
 from .._validation import check_positive
 from ..model.checks import require_nominal_model
-from . import _kernels as K
+from . import kernels as K
 from ._common import LimitedController, mat33, vec3
 from .gains import _per_axis, check_gains, gains_from_settling
 

@@ -21,7 +21,7 @@ Fig. 9 comparison; the error then settles near -Kp^-1 d) and ``literal_eq9=True`
 
 The equations are compiled once: (9) in
 :func:`softtripod.estimation.uncertainty.uncertainty_estimate`, (10) in
-``softtripod.control._kernels.compensating_law``; this class owns their records and steps them.
+``softtripod.control.kernels.compensating_law``; this class owns their records and steps them.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import NonFiniteError, NotResetError, ParameterError, ParameterTypeError, ShapeError
 from ..model.checks import require_nominal_model
-from . import _kernels as K
+from . import kernels as K
 from ._common import (_F64, LimitedController, check_differentiator, check_xi,
                       homogeneous_records, mat33, replay_arrays, vec3)
 from .gains import _per_axis, check_gains

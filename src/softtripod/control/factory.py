@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..config import from_dict
-from ..errors import ConfigError, SofttripodError
+from ..errors import ConfigError, ParameterError, SofttripodError
 from ..model.angles import U_MAX_RAD, U_MIN_RAD
 from ..model.nominal import NominalModel
 from .adrc import ADRCController, adrc_gains
@@ -52,7 +52,7 @@ def _positive(obj, names: tuple[str, ...], allow_zero: bool = False) -> None:
         values = value if isinstance(value, tuple) else (value,)
         bad = [v for v in values if not (v >= 0 if allow_zero else v > 0) or not math.isfinite(v)]
         if bad:
-            raise ValueError(f"'{name}' must be {'>= 0' if allow_zero else '> 0'}; got {value!r}")
+            raise ParameterError(f"'{name}' must be {'>= 0' if allow_zero else '> 0'}; got {value!r}")
 
 
 def _limits_check(obj) -> None:
@@ -61,7 +61,7 @@ def _limits_check(obj) -> None:
         lo = np.broadcast_to(obj.u_min, 3)
         hi = np.broadcast_to(obj.u_max, 3)
         if np.any(lo >= hi):
-            raise ValueError(f"'u_min' must be below 'u_max'; got {obj.u_min!r} and {obj.u_max!r}")
+            raise ParameterError(f"'u_min' must be below 'u_max'; got {obj.u_min!r} and {obj.u_max!r}")
 
 
 @dataclasses.dataclass
@@ -110,7 +110,7 @@ class ProposedConfig:
         _positive(self, ("settling_time_s", "damping", "band", "Kp", "Kd"))
         _positive(self, ("d_filter_s",), allow_zero=True)
         if not self.band < 1:
-            raise ValueError(f"'band' must be in (0, 1); got {self.band!r}")
+            raise ParameterError(f"'band' must be in (0, 1); got {self.band!r}")
         _limits_check(self)
 
 
@@ -150,7 +150,7 @@ class PIDConfig:
                          "tau_f", "tracking_time_s"))
         _positive(self, ("Ki", "Kd"), allow_zero=True)
         if not self.band < 1:
-            raise ValueError(f"'band' must be in (0, 1); got {self.band!r}")
+            raise ParameterError(f"'band' must be in (0, 1); got {self.band!r}")
         _limits_check(self)
 
 
@@ -192,7 +192,7 @@ class SMCConfig:
                          "lam", "K"))
         _positive(self, ("margin", "phi"), allow_zero=True)
         if not self.band < 1:
-            raise ValueError(f"'band' must be in (0, 1); got {self.band!r}")
+            raise ParameterError(f"'band' must be in (0, 1); got {self.band!r}")
         _limits_check(self)
 
 
@@ -229,7 +229,7 @@ class ADRCConfig:
         _positive(self, ("settling_time_s", "observer_ratio", "band", "Kp", "Kd",
                          "observer_bandwidth_rad_s"))
         if not self.band < 1:
-            raise ValueError(f"'band' must be in (0, 1); got {self.band!r}")
+            raise ParameterError(f"'band' must be in (0, 1); got {self.band!r}")
         _limits_check(self)
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from .._validation import check_in_range, check_positive
 from ..errors import ParameterError, UnstableGainsError
 from ..model.checks import require_nominal_model
-from . import _kernels as K
+from . import kernels as K
 from ._common import LimitedController, mat33, vec3
 from .gains import _normalised_settling, _per_axis
 

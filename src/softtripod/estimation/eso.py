@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from .._validation import as_array, check_positive
-from ..errors import NonFiniteError, NotResetError, ShapeError
+from ..errors import NonFiniteError, NotResetError, ParameterError, ShapeError
 
 __all__ = ["ExtendedStateObserver", "eso_gains", "eso_update"]
 
@@ -130,7 +130,7 @@ class ExtendedStateObserver:
             raise NotResetError("ExtendedStateObserver.step() called before reset()")
         h = float(t) - self._t
         if not h > 0.0:
-            raise ValueError(f"The 't' parameter of ExtendedStateObserver.step must increase; "
+            raise ParameterError(f"The 't' parameter of ExtendedStateObserver.step must increase; "
                              f"got t={t!r} after t={self._t!r}")
         if not eso_update(self.z, y, u_applied, self._B, self._omega, h):
             raise NonFiniteError("The 'y' and 'u_applied' parameters of ExtendedStateObserver.step "
@@ -171,7 +171,7 @@ class ExtendedStateObserver:
         if n == 0:
             raise ShapeError(f"The 'Y' parameter of {owner} must hold at least one sample; got 0")
         if np.any(np.diff(t) <= 0):
-            raise ValueError(f"The 't' parameter of {owner} must be strictly increasing")
+            raise ParameterError(f"The 't' parameter of {owner} must be strictly increasing")
         self.reset(Y[0], t[0], U[0])
         out = np.zeros((n, 3, 3))
         out[0] = self.z

@@ -16,7 +16,7 @@ from math import comb
 
 import numpy as np
 
-from ..errors import UnstableGainsError
+from ..errors import ParameterError, UnstableGainsError
 
 __all__ = ["LEVANT_LAMBDAS", "binomial_lambdas", "levant_lambdas", "exponents",
            "scaled_gains", "gain_polynomial_roots", "check_hurwitz"]
@@ -68,7 +68,7 @@ def levant_lambdas(order: int) -> tuple[float, ...]:
     try:
         return LEVANT_LAMBDAS[order]
     except KeyError:
-        raise ValueError(f"The 'lambdas' parameter of LevantDifferentiator must be given for "
+        raise ParameterError(f"The 'lambdas' parameter of LevantDifferentiator must be given for "
                          f"order {order}; Levant's table covers orders 1 to 4") from None
 
 

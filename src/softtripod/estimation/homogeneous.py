@@ -11,7 +11,7 @@ import numpy as np
 from .._validation import as_array, check_in_range, check_positive
 from ..errors import (NonFiniteError, NotResetError, ParameterError, ShapeError,
                       SimulationDiverged)
-from . import _kernels
+from . import kernels
 from .gains import check_hurwitz
 
 __all__ = ["HomogeneousDifferentiator", "SCHEMES", "MAX_ORDER"]
@@ -103,7 +103,7 @@ class HomogeneousDifferentiator:
         roots = check_hurwitz(gains, name)
         gains = np.array(gains, dtype=float)
         return {"_dt": dt, "alpha_": float(alpha), "gains_": gains,
-                "_prm": _kernels.pack_parameters(gains, float(alpha), roots, self.scheme),
+                "_prm": kernels.pack_parameters(gains, float(alpha), roots, self.scheme),
                 "_size": int(self.order) + 1}
 
     def validate(self) -> None:
@@ -151,13 +151,13 @@ class HomogeneousDifferentiator:
             derivatives = np.zeros((self.order, channels))
         derivatives = as_array(derivatives, "derivatives", name, (self.order, channels))
         size = derived["_size"]
-        state = _kernels.new_state(size, channels)
+        state = kernels.new_state(size, channels)
         s = state[0]
         s["w"][0] = y0
         s["w"][1:] = derivatives
         if self.scheme == "implicit":
             # the outputs are M(tau) z: start from the state that shows (y0, derivatives) at dt
-            s["z"] = np.linalg.solve(_kernels.backward_difference_map(self.order, derived["_dt"]),
+            s["z"] = np.linalg.solve(kernels.backward_difference_map(self.order, derived["_dt"]),
                                      s["w"])
         else:
             s["z"] = s["w"]
@@ -175,7 +175,7 @@ class HomogeneousDifferentiator:
         self._times = state["t"]
 
     def kernel(self) -> tuple[np.ndarray, np.ndarray]:
-        """(parameters, state): the records that :func:`softtripod.estimation._kernels.advance`
+        """(parameters, state): the records that :func:`softtripod.estimation.kernels.advance`
         steps, owned by this object (after :meth:`reset`; a compiled loop advances them in place)."""
         if self._state is None:
             raise NotResetError(f"{type(self).__name__}.kernel() called before reset()")
@@ -225,7 +225,7 @@ class HomogeneousDifferentiator:
         if y.shape != self._shape:
             raise ShapeError(f"The 'y' parameter of {type(self).__name__}.step must have shape "
                              f"{self._shape}; got {y.shape}")
-        status = _kernels.advance(self._prm, self._state, y, t)
+        status = kernels.advance(self._prm, self._state, y, t)
         if status:
             self._raise(status, "y")
         return self._outputs.copy()
@@ -274,7 +274,7 @@ class HomogeneousDifferentiator:
                                  f"holds NaN or inf")
         out = np.empty((rows, self._size, self._shape[0]))
         state = self._state.copy()
-        index, status = _kernels.advance_many(self._prm, state, Y, times, out)
+        index, status = kernels.advance_many(self._prm, state, Y, times, out)
         if index >= 0:
             self._raise(status, f"Y[{index}]")
         self._bind(state)
@@ -282,7 +282,7 @@ class HomogeneousDifferentiator:
 
     def _raise(self, status: int, what: str) -> None:
         name = type(self).__name__
-        if status == _kernels.STATUS_NONFINITE_INPUT:
+        if status == kernels.STATUS_NONFINITE_INPUT:
             raise NonFiniteError(f"The '{what}' parameter of {name} must be finite; got NaN or inf "
                                  f"(state unchanged)")
         raise SimulationDiverged(f"{name} diverged at '{what}' (scheme {self.scheme!r}, gains "

@@ -3,7 +3,7 @@
 Used by the runner whenever every component has a compiled kernel: the
 :class:`~softtripod.simulation.nominal_plant.NominalPlant` (:func:`plant_step`), the servo and
 its replica (:func:`servo_step`), the motion capture (:func:`measure`) and the controller with
-its differentiator (:func:`~softtripod.control._kernels.controller_step`). The loop owns none of
+its differentiator (:func:`~softtripod.control.kernels.controller_step`). The loop owns none of
 their arithmetic: it steps the components' own records with the components' own kernels, in the
 order and on the grid of the Python loop, so the two give the same numbers (the runner's tests
 check it for every controller mode).
@@ -20,14 +20,14 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from ..control._kernels import OK as _CONTROLLER_OK
-from ..control._kernels import controller_step
+from ..control.kernels import OK as _CONTROLLER_OK
+from ..control.kernels import controller_step
 from ..errors import SofttripodError
 from .mocap import MotionCapture, measure
 from .nominal_plant import PlantKernel, diverged, plant_markers, plant_step, substeps
 from .record import RunResult
 from .references import Reference
-from .servo import ServoModel, _decay, servo_step
+from .servo import ServoModel, lag_decay, servo_step
 
 __all__ = []
 
@@ -100,7 +100,7 @@ class Plant(NamedTuple):
 
 
 class Controller(NamedTuple):
-    """The controller's records (:class:`~softtripod.control._common.ControllerKernel`)."""
+    """The controller's records (from its ``kernel()``)."""
 
     prm: np.ndarray
     state: np.ndarray
@@ -347,8 +347,8 @@ def run(plant, controller, kernel, reference: Reference, timing, servo: ServoMod
         replica_hist = scratch.array("replica_hist", (n_steps + 1, 3))
         true_hist[0] = state[0]["angle"]
         replica_hist[0] = r_state[0]["angle"]
-        servos = Servos(prm, state, _decay(dt, prm), r_prm, r_state, _decay(dt, r_prm), true_hist,
-                        replica_hist)
+        servos = Servos(prm, state, lag_decay(dt, prm), r_prm, r_state, lag_decay(dt, r_prm),
+                        true_hist, replica_hist)
         loop_plant = Plant(kernel, substeps(dt, kernel.internal_dt), np.empty((6, 6)))
         refs = _references(reference, cap_steps, cap_steps + L if ticks.size == 0 else ticks, dt)
         schedule = Schedule(n_steps, dt, L, cap_steps, ticks, FEEDBACK_CODES[u_feedback],

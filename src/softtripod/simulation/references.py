@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .._validation import as_array, as_vector, check_nonnegative
+from ..errors import ParameterError
 
 __all__ = ["Reference", "ConstantReference", "StepReference", "PaperTrajectory",
            "PAPER_TRAJECTORY_OFFSET_MM"]
@@ -109,25 +110,25 @@ class StepReference(Reference):
         owner = "StepReference"
         steps = list(steps)
         if not steps:
-            raise ValueError(f"The 'steps' parameter of {owner} must hold at least one (time_s, point_mm)")
+            raise ParameterError(f"The 'steps' parameter of {owner} must hold at least one (time_s, point_mm)")
         times, points = [], []
         for i, item in enumerate(steps):
             try:
                 time_s, point = item
             except (TypeError, ValueError) as exc:
-                raise ValueError(f"The 'steps' parameter of {owner} must hold (time_s, point_mm) "
+                raise ParameterError(f"The 'steps' parameter of {owner} must hold (time_s, point_mm) "
                                  f"pairs; item {i} is {item!r}") from exc
             times.append(check_nonnegative(time_s, f"steps[{i}].time_s", owner))
             points.append(as_vector(point, f"steps[{i}].point_mm", owner, 3))
         if any(b <= a for a, b in zip(times, times[1:])):
-            raise ValueError(f"The 'steps' parameter of {owner} must have increasing times; got {times!r}")
+            raise ParameterError(f"The 'steps' parameter of {owner} must have increasing times; got {times!r}")
         self.times_s = np.array(times)
         self.points_mm = np.array(points)
         self.initial_mm = (self.points_mm[0].copy() if initial_mm is None
                            else as_vector(initial_mm, "initial_mm", owner, 3))
         self.smoothing_s = check_nonnegative(smoothing_s, "smoothing_s", owner)
         if self.smoothing_s > 0 and np.any(np.diff(self.times_s) < self.smoothing_s):
-            raise ValueError(f"The 'smoothing_s' parameter of {owner} must not exceed the interval "
+            raise ParameterError(f"The 'smoothing_s' parameter of {owner} must not exceed the interval "
                              f"between steps; got {self.smoothing_s!r}")
 
     def evaluate_many(self, t) -> np.ndarray:
@@ -190,7 +191,7 @@ class PaperTrajectory(Reference):
         self.phase_rad = as_vector(phase_rad, "phase_rad", owner, 3)
         self.start_s = float(start_s)
         if not math.isfinite(self.start_s):
-            raise ValueError(f"The 'start_s' parameter of {owner} must be finite; got {start_s!r}")
+            raise ParameterError(f"The 'start_s' parameter of {owner} must be finite; got {start_s!r}")
 
     def evaluate_many(self, t) -> np.ndarray:
         """Vectorised evaluation: ``t`` (N,) in s -> (N, 3, 3)."""

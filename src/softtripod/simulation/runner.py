@@ -328,9 +328,9 @@ def compiled_engine_supported(plant, controller) -> bool:
         The controller.
     """
     from .nominal_plant import NominalPlant
-    from ..control._common import LimitedController
-    return (type(plant).step is NominalPlant.step and isinstance(plant, NominalPlant)
-            and isinstance(controller, LimitedController) and controller.has_kernel())
+    has_kernel = getattr(controller, "has_kernel", None)
+    return (isinstance(plant, NominalPlant) and type(plant).step is NominalPlant.step
+            and callable(has_kernel) and bool(has_kernel()))
 
 
 def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, duration_s: float,

@@ -162,7 +162,7 @@ def _quantise(command, prm, out):
 
 
 @numba.njit(cache=True)
-def _decay(dt, prm):
+def lag_decay(dt, prm):
     """exp(-dt / tau): the lag's factor over a whole unsaturated step of ``dt`` s (0 when tau = 0)."""
     tau = prm[4]
     return math.exp(-dt / tau) if tau > 0.0 else 0.0
@@ -171,12 +171,12 @@ def _decay(dt, prm):
 @numba.njit(cache=True)
 def _advance(angle, target, dt, prm):
     """Move ``angle`` (3,) in place towards ``target`` (3,) for ``dt`` s, exactly."""
-    _advance_with(angle, target, dt, prm, _decay(dt, prm))
+    _advance_with(angle, target, dt, prm, lag_decay(dt, prm))
 
 
 @numba.njit(cache=True)
 def _advance_with(angle, target, dt, prm, decay):
-    """:func:`_advance` given ``decay`` = :func:`_decay` (dt, prm), so that a fixed-step loop
+    """:func:`_advance` given ``decay`` = :func:`lag_decay` (dt, prm), so that a fixed-step loop
     computes the exponential once instead of once per moving servo and step."""
     rate, tau, band = prm[3], prm[4], prm[5]
     for i in range(3):
@@ -216,7 +216,7 @@ STATE = np.dtype([("angle", np.float64, 3), ("target", np.float64, 3)], align=Tr
 @numba.njit(cache=True)
 def servo_step(prm, st, command, dt, decay):
     """Receive ``command`` (rad) and move for ``dt`` s: the target is the command clamped and put
-    on the grid, the angles advance towards it exactly. ``decay`` = :func:`_decay` (dt, prm)."""
+    on the grid, the angles advance towards it exactly. ``decay`` = :func:`lag_decay` (dt, prm)."""
     s = st[0]
     _quantise(command, prm, s.target)
     _advance_with(s.angle, s.target, dt, prm, decay)
@@ -321,7 +321,8 @@ class ServoModel:
         dt = float(dt)
         if not (math.isfinite(dt) and dt >= 0.0):
             raise ParameterError(f"The 'dt' parameter of ServoModel.step must be >= 0; got {dt!r}")
-        servo_step(self._prm, self._state, np.ascontiguousarray(command), dt, _decay(dt, self._prm))
+        servo_step(self._prm, self._state, np.ascontiguousarray(command), dt,
+                   lag_decay(dt, self._prm))
         return self._angle.copy()
 
 

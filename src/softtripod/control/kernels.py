@@ -1,4 +1,4 @@
-"""Compiled step kernels of the controllers (private).
+"""Compiled step kernels of the controllers, one per controller, on its named records.
 
 Each controller owns two records (numpy structured arrays of one element, read by numba through
 their field names): its parameters (the nominal matrices, the gains and the command limits) and
@@ -22,11 +22,13 @@ from numba.core import types
 from numba.extending import overload
 from numba.np.numpy_support import from_dtype
 
-from ..estimation import _kernels as D
+from ..estimation import kernels as D
 from ..estimation.eso import eso_update
 from ..estimation.uncertainty import uncertainty_estimate
 
-__all__ = []
+__all__ = ["controller_step", "compensating_step", "compensating_law", "smc_step", "pid_step",
+           "adrc_step", "COMPENSATING_PARAMETERS", "COMPENSATING_STATE", "PID_PARAMETERS",
+           "PID_STATE", "SMC_PARAMETERS", "SMC_STATE", "ADRC_PARAMETERS", "ADRC_STATE"]
 
 OK, NONFINITE_INPUT, NONFINITE_COMMAND, DIFFERENTIATOR_DIVERGED = 0, 1, 2, 3
 

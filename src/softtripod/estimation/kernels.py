@@ -1,4 +1,4 @@
-"""Compiled kernels of the homogeneous differentiator family (private).
+"""Compiled kernels of the homogeneous differentiator family, on its named records.
 
 One sample advances every channel of the state from the previous sample time to the current one.
 A differentiator owns two records (numpy structured arrays of one element, which numba reads by
