@@ -100,7 +100,7 @@ def python_control_system(controller, ref):
     k3 = UNC.cubic_stiffness_per_s2_mm2
     Am, Av, Bm, Binv = MODEL.A_p, MODEL.A_v, MODEL.B, MODEL.B_inv
     diff = controller.differentiator
-    diff._compile()
+    diff.reset(np.zeros(3))     # its fitted gains_ (the controller resets it again)
     k = np.asarray(diff.gains_, float)
     kp, kd, tau_d = float(TABLE["Kp"]), float(TABLE["Kd"]), float(TABLE["d_filter_s"])
     n_buf = LATENCY_STEPS + 1

@@ -96,7 +96,7 @@ def new_state(dtype: np.dtype, t0: float, u0) -> np.ndarray:
     return state
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _finite(a):
     # a.flat walks any layout in place; ravel() copied the non-contiguous slices (~150 ns a call)
     for v in a.flat:
@@ -105,41 +105,43 @@ def _finite(a):
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def inputs_finite(y, ref, ua):
     """True when the measurement, the reference and the applied angles are all finite."""
     return _finite(y) and _finite(ref) and _finite(ua)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _mat_vec(M, v, out):
     for i in range(3):
         out[i] = M[i, 0] * v[0] + M[i, 1] * v[1] + M[i, 2] * v[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _command(p, s, v, dt):
     """u_raw = B^-1 v, then the rate limit about the previous command and the range limit (range
     wins if they conflict) into s.u. False (s.u unchanged) when u_raw is not finite."""
-    _mat_vec(p.B_inv, v, s.u_raw)
-    if not _finite(s.u_raw):
+    # fields bound once: numba rebuilds a field's array view at every access
+    raw, u_now, rate, lo, hi = s.u_raw, s.u, p.rate_max, p.u_min, p.u_max
+    _mat_vec(p.B_inv, v, raw)
+    if not _finite(raw):
         return False
     for i in range(3):
-        step = p.rate_max[i] * dt
-        u = s.u_raw[i]
-        if u > s.u[i] + step:
-            u = s.u[i] + step
-        elif u < s.u[i] - step:
-            u = s.u[i] - step
-        if u > p.u_max[i]:
-            u = p.u_max[i]
-        elif u < p.u_min[i]:
-            u = p.u_min[i]
-        s.u[i] = u
+        step = rate[i] * dt
+        u = raw[i]
+        if u > u_now[i] + step:
+            u = u_now[i] + step
+        elif u < u_now[i] - step:
+            u = u_now[i] - step
+        if u > hi[i]:
+            u = hi[i]
+        elif u < lo[i]:
+            u = lo[i]
+        u_now[i] = u
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def advance_input_response(q, ua, B, dt, q_next):
     """q'' = B u integrated exactly over dt with u = ua held: q_next rows q, q', q'' (mm, mm/s,
     mm/s^2) from q. The one implementation of the input-aware mode's q."""
@@ -159,7 +161,7 @@ def input_responses(q, U, t, t_prev, B, out):
         t_prev = t[k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def compensating_law(p, s, ref, dt):
     """The law (10) on the estimates P_hat, P_dot_hat (s.estimates) and s.d_hat of (9):
 
@@ -170,50 +172,53 @@ def compensating_law(p, s, ref, dt):
     The one implementation of (10). Returns False when the command is not finite.
     """
     comp = 0.0 if p.mode == MODE_NO_COMPENSATION else 1.0
-    x = s.estimates
-    v = s.work[1]
+    x, v, d_hat, d_f, err, err_dot = s.estimates, s.work[1], s.d_hat, s.d_hat_filtered, s.e, s.e_dot
+    A_p, A_v, Kp, Kd, tau = p.A_p, p.A_v, p.Kp, p.Kd, p.tau_d
     for i in range(3):
-        c = dt / (p.tau_d[i] + dt)
-        s.d_hat_filtered[i] += c * (s.d_hat[i] - s.d_hat_filtered[i])
+        c = dt / (tau[i] + dt)
+        d_f[i] += c * (d_hat[i] - d_f[i])
         e = ref[0, i] - x[0, i]
         ed = ref[1, i] - x[1, i]
-        s.e[i] = e
-        s.e_dot[i] = ed
+        err[i] = e
+        err_dot[i] = ed
         model = 0.0
         for j in range(3):
-            model += p.A_p[i, j] * x[0, j] + p.A_v[i, j] * x[1, j]
-        v[i] = -comp * s.d_hat_filtered[i] - model + ref[2, i] + p.Kp[i] * e + p.Kd[i] * ed
+            model += A_p[i, j] * x[0, j] + A_v[i, j] * x[1, j]
+        v[i] = -comp * d_f[i] - model + ref[2, i] + Kp[i] * e + Kd[i] * ed
     return _command(p, s, v, dt)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _compensating_update(p, s, xi, ua, ref, t):
     """(9) and (10) from the differentiator's estimates ``xi`` (rows P, P', P''; of y - q in the
     input-aware mode, whose s.q_next is then added back) at time ``t`` (s)."""
     if not (_finite(xi[:3]) and _finite(ref) and _finite(ua)):
         return NONFINITE_INPUT
     dt = t - s.t
+    x, q, q_next = s.estimates, s.q, s.q_next
+    aware = p.input_aware
     for r in range(3):
         for i in range(3):
-            s.estimates[r, i] = xi[r, i] + (s.q_next[r, i] if p.input_aware else 0.0)
-    uncertainty_estimate(s.estimates, ua, p.A_p, p.A_v, p.B, p.mode != MODE_LITERAL, s.d_hat)
+            x[r, i] = xi[r, i] + (q_next[r, i] if aware else 0.0)
+    uncertainty_estimate(x, ua, p.A_p, p.A_v, p.B, p.mode != MODE_LITERAL, s.d_hat)
     if not compensating_law(p, s, ref, dt):
         return NONFINITE_COMMAND
-    if p.input_aware:  # commit q only once the step has succeeded
+    if aware:  # commit q only once the step has succeeded
         for r in range(3):
             for i in range(3):
-                s.q[r, i] = s.q_next[r, i]
+                q[r, i] = q_next[r, i]
     s.t = t
     return OK
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _compensating_input(p, s, y, ua, t, y_free):
     """What the differentiator is fed at ``t``: y, or y - q in the input-aware mode (s.q_next set)."""
     if p.input_aware:
-        advance_input_response(s.q, ua, p.B, t - s.t, s.q_next)
+        q_next = s.q_next
+        advance_input_response(s.q, ua, p.B, t - s.t, q_next)
         for i in range(3):
-            y_free[i] = y[i] - s.q_next[0, i]
+            y_free[i] = y[i] - q_next[0, i]
     else:
         for i in range(3):
             y_free[i] = y[i]
@@ -270,7 +275,7 @@ def compensating_replay(prm, st, xis, refs, U, t, out):
     return -1, 0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _smc_update(p, s, xi, ua, ref, t):
     """Sliding mode with a boundary layer on the estimates ``xi`` (rows P, P')."""
     if not (_finite(xi[:2]) and _finite(ref) and _finite(ua)):

@@ -96,7 +96,8 @@ class Plant(NamedTuple):
 
     kernel: PlantKernel
     n_sub: int
-    ws: np.ndarray              # (6, 6) work
+    ws: np.ndarray              # (5, 6) work of the RK4 stages
+    xu: np.ndarray              # (3, 6) work: state and angles
 
 
 class Controller(NamedTuple):
@@ -106,6 +107,8 @@ class Controller(NamedTuple):
     state: np.ndarray
     diff_prm: np.ndarray
     diff_state: np.ndarray
+    state_words: np.ndarray     # the state record seen as float64 words (a view)
+    saved_words: np.ndarray     # (k,) int64: the words of the diagnostics, in their order
 
 
 class References(NamedTuple):
@@ -196,7 +199,7 @@ def _advance(ls, n, sched, servos, plant):
     angle = servos.state[0].angle
     k = plant.kernel
     if not plant_step(k.mats, k.vec, k.pushes, k.masses, k.state, angle, sched.dt, plant.n_sub,
-                      plant.ws):
+                      plant.ws, plant.xu):
         return False
     for i in range(3):
         servos.true_hist[n + 1, i] = angle[i]
@@ -238,9 +241,11 @@ def _until_start(loop_state, sched, sensor, servos, plant, refs, rows):
 
 
 @numba.njit(cache=True)
-def _loop(loop_state, sched, sensor, servos, plant, ctrl, refs, rows, states):
+def _loop(loop_state, sched, sensor, servos, plant, ctrl, refs, rows, saved):
     """Run with the controller to the end, a progress pause or a failure; returns the code.
-    ``states[row]`` receives the controller's state record after each update."""
+    ``saved[row]`` receives the diagnostics' words of the controller's state after each update."""
+    words = ctrl.state_words
+    index = ctrl.saved_words
     ls = loop_state[0]
     while True:
         n = ls.n
@@ -259,7 +264,9 @@ def _loop(loop_state, sched, sensor, servos, plant, ctrl, refs, rows, states):
                 u = ctrl.state[0].u
                 for i in range(3):
                     ls.command[i] = u[i]
-                states[ls.row] = ctrl.state[0]
+                out = saved[ls.row]
+                for j in range(index.shape[0]):
+                    out[j] = words[index[j]]
                 _record(ls, n, use, fed, sched, sensor, servos, plant,
                         refs.values[refs.at_update[upd]], rows)
             if _pause(ls, sched, n):
@@ -349,7 +356,8 @@ def run(plant, controller, kernel, reference: Reference, timing, servo: ServoMod
         replica_hist[0] = r_state[0]["angle"]
         servos = Servos(prm, state, lag_decay(dt, prm), r_prm, r_state, lag_decay(dt, r_prm),
                         true_hist, replica_hist)
-        loop_plant = Plant(kernel, substeps(dt, kernel.internal_dt), np.empty((6, 6)))
+        loop_plant = Plant(kernel, substeps(dt, kernel.internal_dt), np.empty((5, 6)),
+                           np.empty((3, 6)))
         refs = _references(reference, cap_steps, cap_steps + L if ticks.size == 0 else ticks, dt)
         schedule = Schedule(n_steps, dt, L, cap_steps, ticks, FEEDBACK_CODES[u_feedback],
                             0 if progress is None else max(1, n_steps // 100))
@@ -357,28 +365,28 @@ def run(plant, controller, kernel, reference: Reference, timing, servo: ServoMod
         loop_state["newest"] = -1
         loop_state["command"] = state[0]["angle"]
         rows = _rows(n_frames)
-        ctrl = states = None
+        ctrl = saved = names = None
         while True:
             if ctrl is None:
                 code = _until_start(loop_state, schedule, sensor, servos, loop_plant, refs, rows)
             else:
                 code = _loop(loop_state, schedule, sensor, servos, loop_plant, ctrl, refs, rows,
-                             states)
+                             saved)
             ls = loop_state[0]
             if code == _NEEDS_RESET:
                 k = int(ls["k_failed"])
                 controller.reset(sensor.measured[k].copy(), float(cap_steps[k] * dt),
                                  rows.u_feedback[0].copy())
                 ck = controller.kernel()
+                names, index = _diagnostic_words(ck)
                 ctrl = Controller(ck.parameters, ck.state, ck.differentiator_parameters,
-                                  ck.differentiator_state)
-                states = np.empty(n_frames, ck.state.dtype)
+                                  ck.differentiator_state, ck.state.view(np.float64), index)
+                saved = np.empty((n_frames, index.size))
                 continue
             if code == _PAUSED:
                 progress(int(ls["n"]) * dt, timing.duration_s)
                 continue
-            result = _result(rows, int(ls["row"]), states, controller,
-                             meta(n_frames, int(dropped.sum())))
+            result = _result(rows, int(ls["row"]), names, saved, meta(n_frames, int(dropped.sum())))
             if code == _CONTROLLER_FAILED:
                 try:
                     controller.kernel().raise_for_status(int(ls["status"]),
@@ -400,14 +408,26 @@ def _rows(n: int) -> Rows:
                 np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)))
 
 
-def _result(rows: Rows, n: int, states, controller, meta: dict) -> RunResult:
+def _diagnostic_words(ck) -> tuple[list, np.ndarray]:
+    """Names of the controller's diagnostics and the float64 words of its state record that hold
+    them (each a (3,) field or one row of a (3, 3) field), in that order."""
+    dtype = ck.state.dtype
+    if dtype.itemsize % 8 or any(dtype[name].base != np.float64 for name in dtype.names):
+        raise TypeError(f"controller state records must hold float64 fields only; got {dtype}")
+    names, index = [], []
+    for name, (field, row) in ck.diagnostics.items():
+        start = dtype.fields[field][1] // 8 + (0 if row is None else 3 * row)
+        names.append(name)
+        index += range(start, start + 3)
+    return names, np.array(index, dtype=np.int64)
+
+
+def _result(rows: Rows, n: int, names, saved, meta: dict) -> RunResult:
     diagnostics = {}
-    if states is not None:
-        states = states[:n]
-        for name, (field, row) in controller.kernel().diagnostics.items():
-            column = states[field] if row is None else states[field][:, row]
-            column[:1] = np.nan     # the first row is the controller's reset: no diagnostics
-            diagnostics[name] = column
+    if names is not None:
+        saved = saved[:n]
+        saved[:1] = np.nan     # the first row is the controller's reset: no diagnostics
+        diagnostics = {name: saved[:, 3 * j:3 * j + 3] for j, name in enumerate(names)}
     return RunResult(t=rows.t[:n], t_capture=rows.t_capture[:n], P_true=rows.P_true[:n],
                      P_meas=rows.P_meas[:n], reference=rows.reference[:n], u_cmd=rows.u_cmd[:n],
                      u_applied=rows.u_applied[:n], u_feedback=rows.u_feedback[:n],

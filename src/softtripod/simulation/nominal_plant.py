@@ -272,22 +272,32 @@ class PlantKernel(NamedTuple):
 
 
 @numba.njit(cache=True)
-def plant_step(mats, vec, pushes, masses, st, u_end, dt, n_sub, ws):
+def plant_step(mats, vec, pushes, masses, st, u_end, dt, n_sub, ws, xu):
     """Advance the state record ``st`` by ``dt`` s, the arm angles going linearly from st.u to
-    ``u_end`` (rad), in ``n_sub`` RK4 sub-steps. ``ws`` is a (6, 6) workspace. Returns False
-    (state unchanged) when the new state is not finite."""
+    ``u_end`` (rad), in ``n_sub`` RK4 sub-steps. ``ws`` is a (5, 6) workspace of the stages,
+    ``xu`` a (3, 6) one for the state and the angles. Returns False (state unchanged) when the
+    new state is not finite."""
     s = st[0]
-    x = ws[5]
+    # the integrator works on plain arrays apart from its stages: on the record's fields, or on
+    # rows of the stages' array (which it cannot prove distinct), it ran up to 3 times slower
+    x, u_from, u_to = xu[0], xu[1], xu[2]
+    state_x, state_u = s.x, s.u
     for i in range(6):
-        x[i] = s.x[i]
-    _advance_ws(x, s.t, s.u, u_end, dt, n_sub, mats, vec, pushes, masses, ws)
+        x[i] = state_x[i]
+    for i in range(3):
+        u_from[i] = state_u[i]
+        u_to[i] = u_end[i]
+    if pushes.shape[0] + masses.shape[0] > 0:
+        _rk4_perturbed(x, s.t, u_from, u_to, dt, n_sub, mats, vec, pushes, masses, ws)
+    else:   # the call-free integrator: about 4x faster
+        _rk4_plain(x, s.t, u_from, u_to, dt, n_sub, mats, vec, ws)
     for i in range(6):
         if not math.isfinite(x[i]):
             return False
     for i in range(6):
-        s.x[i] = x[i]
+        state_x[i] = x[i]
     for i in range(3):
-        s.u[i] = u_end[i]
+        state_u[i] = u_to[i]
     s.t += dt
     return True
 
@@ -496,7 +506,8 @@ class NominalPlant(Plant):
         state["u"] = np.zeros(3) if u0 is None else as_vector(u0, "u0", "NominalPlant.reset", 3)
         self._state = state
         self._x = state["x"][0]
-        self._ws = np.empty((6, 6))
+        self._ws = np.empty((5, 6))
+        self._xu = np.empty((3, 6))
         return P.copy()
 
     def step(self, u, dt: float) -> np.ndarray:
@@ -509,7 +520,7 @@ class NominalPlant(Plant):
         u = np.ascontiguousarray(as_vector(u, "u", "NominalPlant.step", 3))
         dt = check_positive(dt, "dt", "NominalPlant.step")
         if not plant_step(self._mats, self._vec, self._pushes, self._masses, self._state, u, dt,
-                          substeps(dt, self._dt_max), self._ws):
+                          substeps(dt, self._dt_max), self._ws, self._xu):
             raise diverged(self.time + dt)
         return self._x[:3].copy()
 
