@@ -192,7 +192,8 @@ def _record(ls, n, k, fed, sched, sensor, servos, plant, ref, rows):
 
 @numba.njit(cache=True)
 def _advance(ls, n, sched, servos, plant):
-    """Servos and plant from step n to n + 1 under the held command; False if the plant diverged."""
+    """Servos and plant from step n to n + 1 under the held command; False if the plant diverged.
+    (:func:`_loop` does the same on records it unpacked once.)"""
     servo_step(servos.prm, servos.state, ls.command, sched.dt, servos.decay)
     servo_step(servos.replica_prm, servos.replica_state, ls.command, sched.dt,
                servos.replica_decay)
@@ -244,9 +245,21 @@ def _until_start(loop_state, sched, sensor, servos, plant, refs, rows):
 def _loop(loop_state, sched, sensor, servos, plant, ctrl, refs, rows, saved):
     """Run with the controller to the end, a progress pause or a failure; returns the code.
     ``saved[row]`` receives the diagnostics' words of the controller's state after each update."""
+    ls = loop_state[0]
     words = ctrl.state_words
     index = ctrl.saved_words
-    ls = loop_state[0]
+    # the records unpacked once: taking an array out of a tuple inside the loop costs a
+    # reference count each time
+    c_prm, c_state, d_prm, d_state = ctrl.prm, ctrl.state, ctrl.diff_prm, ctrl.diff_state
+    s_prm, s_state, r_prm, r_state = servos.prm, servos.state, servos.replica_prm, servos.replica_state
+    true_hist, replica_hist = servos.true_hist, servos.replica_hist
+    k = plant.kernel
+    mats, vec, pushes, masses, p_state = k.mats, k.vec, k.pushes, k.masses, k.state
+    ws, xu = plant.ws, plant.xu
+    measured, ref_values, at_capture = sensor.measured, refs.values, refs.at_capture
+    dt = sched.dt
+    angle = s_state[0].angle
+    replica_angle = r_state[0].angle
     while True:
         n = ls.n
         if not ls.events_done:
@@ -254,27 +267,34 @@ def _loop(loop_state, sched, sensor, servos, plant, ctrl, refs, rows, saved):
             if use >= 0:
                 n_cap = sched.capture_steps[use]
                 fed = _fed(ls, sched, servos, n_cap)
-                status = controller_step(ctrl.prm, ctrl.state, ctrl.diff_prm, ctrl.diff_state,
-                                         sensor.measured[use], n_cap * sched.dt,
-                                         refs.values[refs.at_capture[use]], fed)
+                status = controller_step(c_prm, c_state, d_prm, d_state, measured[use], n_cap * dt,
+                                         ref_values[at_capture[use]], fed)
                 if status != _CONTROLLER_OK:
                     ls.k_failed = use
                     ls.status = status
                     return _CONTROLLER_FAILED
-                u = ctrl.state[0].u
+                u = c_state[0].u
                 for i in range(3):
                     ls.command[i] = u[i]
                 out = saved[ls.row]
                 for j in range(index.shape[0]):
                     out[j] = words[index[j]]
                 _record(ls, n, use, fed, sched, sensor, servos, plant,
-                        refs.values[refs.at_update[upd]], rows)
+                        ref_values[refs.at_update[upd]], rows)
             if _pause(ls, sched, n):
                 return _PAUSED
         if n == sched.n_steps:
             return _DONE
-        if not _advance(ls, n, sched, servos, plant):
+        # _advance on the unpacked records
+        servo_step(s_prm, s_state, ls.command, dt, servos.decay)
+        servo_step(r_prm, r_state, ls.command, dt, servos.replica_decay)
+        if not plant_step(mats, vec, pushes, masses, p_state, angle, dt, plant.n_sub, ws, xu):
             return _PLANT_DIVERGED
+        for i in range(3):
+            true_hist[n + 1, i] = angle[i]
+            replica_hist[n + 1, i] = replica_angle[i]
+        ls.n = n + 1
+        ls.events_done = False
 
 
 class _Scratch:
