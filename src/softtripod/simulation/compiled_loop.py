@@ -134,19 +134,26 @@ class Rows(NamedTuple):
 
 @numba.njit(cache=True)
 def _events(ls, n, sched, sensor, plant):
-    """Capture at step n, then the deliveries; returns (frame to use now, its tick), -1 = none."""
+    """Capture at step n, then the deliveries; returns (frame to use now, its tick), -1 = none.
+    (:func:`_loop` captures on records it unpacked once.)"""
     k = ls.k_capture
     if k < sched.capture_steps.shape[0] and sched.capture_steps[k] == n:
         plant_markers(plant.kernel.state, plant.kernel.marker_offsets, sensor.true_markers)
         measure(sensor.true_markers, sensor.unit_noise[k], sensor.noise_mm, sensor.centre,
                 sensor.markers, sensor.measured[k])
         ls.k_capture = k + 1
-    event_driven = sched.tick_steps.shape[0] == 0
+    return _deliveries(ls, n, sched.capture_steps, sched.tick_steps, sched.latency, sensor.dropped)
+
+
+@numba.njit(cache=True)
+def _deliveries(ls, n, capture_steps, tick_steps, latency, dropped):
+    """The frames delivered at step n; returns (frame to use now, its tick), -1 = none."""
+    event_driven = tick_steps.shape[0] == 0
     use = -1
-    while ls.k_deliver < ls.k_capture and sched.capture_steps[ls.k_deliver] + sched.latency <= n:
+    while ls.k_deliver < ls.k_capture and capture_steps[ls.k_deliver] + latency <= n:
         kd = ls.k_deliver
         ls.k_deliver = kd + 1
-        if sensor.dropped[kd]:
+        if dropped[kd]:
             continue
         if event_driven:
             use = kd
@@ -154,10 +161,10 @@ def _events(ls, n, sched, sensor, plant):
             ls.newest = kd
     if event_driven:
         return use, use
-    n_ticks = sched.tick_steps.shape[0]
-    while ls.k_tick < n_ticks and sched.tick_steps[ls.k_tick] < n:
+    n_ticks = tick_steps.shape[0]
+    while ls.k_tick < n_ticks and tick_steps[ls.k_tick] < n:
         ls.k_tick += 1
-    if ls.k_tick < n_ticks and sched.tick_steps[ls.k_tick] == n and ls.newest >= 0:
+    if ls.k_tick < n_ticks and tick_steps[ls.k_tick] == n and ls.newest >= 0:
         use = ls.newest
         ls.newest = -1
         return use, ls.k_tick
@@ -257,15 +264,25 @@ def _loop(loop_state, sched, sensor, servos, plant, ctrl, refs, rows, saved):
     mats, vec, pushes, masses, p_state = k.mats, k.vec, k.pushes, k.masses, k.state
     ws, xu = plant.ws, plant.xu
     measured, ref_values, at_capture = sensor.measured, refs.values, refs.at_capture
+    unit_noise, dropped, centre = sensor.unit_noise, sensor.dropped, sensor.centre
+    true_markers, markers, offsets = sensor.true_markers, sensor.markers, k.marker_offsets
+    capture_steps, tick_steps = sched.capture_steps, sched.tick_steps
+    n_frames = capture_steps.shape[0]
     dt = sched.dt
     angle = s_state[0].angle
     replica_angle = r_state[0].angle
     while True:
         n = ls.n
         if not ls.events_done:
-            use, upd = _events(ls, n, sched, sensor, plant)
+            kc = ls.k_capture
+            if kc < n_frames and capture_steps[kc] == n:
+                plant_markers(p_state, offsets, true_markers)
+                measure(true_markers, unit_noise[kc], sensor.noise_mm, centre, markers,
+                        measured[kc])
+                ls.k_capture = kc + 1
+            use, upd = _deliveries(ls, n, capture_steps, tick_steps, sched.latency, dropped)
             if use >= 0:
-                n_cap = sched.capture_steps[use]
+                n_cap = capture_steps[use]
                 fed = _fed(ls, sched, servos, n_cap)
                 status = controller_step(c_prm, c_state, d_prm, d_state, measured[use], n_cap * dt,
                                          ref_values[at_capture[use]], fed)
