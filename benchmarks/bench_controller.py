@@ -3,7 +3,7 @@
 Goal: at most 5 us per step of the proposed controller. Printed for each controller: the median
 step time, and its ratio to the goal; for the proposed controller also the differentiator's own
 step from Python, measured side by side in the same run (the controller calls the
-differentiator's kernel from inside its own, so its step costs less than the two steps added).
+differentiator's kernel from inside its own kernel: one call from Python per step).
 
 Run: python benchmarks/bench_controller.py
 """
@@ -92,10 +92,6 @@ def main() -> None:
     step_us = _median_step_us(lambda k: fresh.step(y[k + 1], t[k] + 200.0, ref, ua))
     print(f"{'proposed replay (batch), per sample':48s} {rep:7.2f} us   x{rep / GOAL_US:5.2f}"
           f"   ({step_us / rep:.1f} x faster than step)")
-    # The proposed controller's own share (law + estimator + checks) beside its differentiator.
-    c = controllers["proposed (Levant exact + (9) + (10), input-aware)"]
-    print(f"{'proposed minus differentiator step':48s} "
-          f"{_median_step_us(lambda k: c.step(y[k + 1], t[k] + 100.0, ref, ua)) - diff_us:7.2f} us")
 
 
 if __name__ == "__main__":
