@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import NonFiniteError, NotResetError, ParameterError, ParameterTypeError, ShapeError
+from ..estimation.uncertainty import uncertainty_estimate
 from ..model.checks import require_nominal_model
 from . import kernels as K
 from ._common import (_F64, LimitedController, check_differentiator, check_xi,
@@ -130,8 +131,12 @@ class CompensatingController(LimitedController):
         y0, u0, t0 = self._start(y0, t0, u0)
         state = K.new_state(K.COMPENSATING_STATE, t0, u0)
         state["estimates"][0, 0] = y0
-        # At rest under u0 (P' = P'' = 0), (3) gives d = -A_p y0 - B u0: the filter starts there.
-        state["d_hat_filtered"] = -self.model.A_p @ y0 - self.model.B @ u0
+        # At rest under u0 (P' = P'' = 0), (9) gives d = -A_p y0 - B u0: the filter starts there.
+        rest = np.zeros((3, 3))
+        rest[0] = y0
+        model = self.model
+        uncertainty_estimate(rest, u0, model.A_p, model.A_v, model.B, True,
+                             state["d_hat_filtered"][0])
         self.differentiator.reset(y0, t0)
         self._homogeneous = homogeneous_records(self.differentiator) is not None
         self._y_free = np.zeros(3)

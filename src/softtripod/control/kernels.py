@@ -378,10 +378,8 @@ def adrc_step(prm, st, y, t, ref, ua):
         e = ref[0, i] - z[0, i]
         s.e[i] = e
         v[i] = ref[2, i] + p.Kp[i] * e + p.Kd[i] * (ref[1, i] - z[1, i]) - z[2, i]
-        model = 0.0
-        for j in range(3):
-            model += p.A_p[i, j] * z[0, j] + p.A_v[i, j] * z[1, j]
-        s.d_hat[i] = z[2, i] - model
+    # z3 is the estimate of P'' - B u: (9) without the input term gives d_hat
+    uncertainty_estimate(z, ua, p.A_p, p.A_v, p.B, False, s.d_hat)
     if not _command(p, s, v, dt):
         return NONFINITE_COMMAND
     s.t = t
