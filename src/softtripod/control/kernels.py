@@ -392,7 +392,28 @@ NO_DIFFERENTIATOR = (D.pack_parameters(np.array([1.0]), 1.0, np.array([-1.0 + 0j
 
 
 def controller_step(cprm, cst, dprm, dst, y, t, ref, ua):
-    """One update of any controller from its records (compiled only: see the overload)."""
+    """One update of any controller from its records (compiled only: see the overload).
+
+    Parameters
+    ----------
+    cprm, cst : ndarray (1,) records
+        The controller's parameters and state (``Controller.kernel()``).
+    dprm, dst : ndarray (1,) records
+        Its differentiator's parameters and state (:data:`NO_DIFFERENTIATOR` for PID and ADRC).
+    y : ndarray (3,)
+        Measured P, mm.
+    t : float
+        Capture time of ``y``, s.
+    ref : ndarray (3, 3)
+        Reference rows P_r, P_r', P_r'' (mm, mm/s, mm/s^2).
+    ua : ndarray (3,)
+        Angles applied at the capture, rad.
+
+    Returns
+    -------
+    int
+        :data:`OK` or the failure status (the command and time then unchanged).
+    """
     raise NotImplementedError("controller_step is compiled: call it from a numba function")
 
 

@@ -93,7 +93,8 @@ def ackermann_basis(order: int) -> np.ndarray:
 
 
 def backward_difference_map(order: int, tau: float = 1.0) -> np.ndarray:
-    """M with M[i, j] = c_ij tau^(j-i), c_ij the coefficient of x^j in (-ln(1 - x))^i.
+    """M with M[i, j] = c_ij tau^(j-i), c_ij the coefficient of x^j in (-ln(1 - x))^i, for
+    the differentiator's ``order`` n and the sample interval ``tau`` (s).
 
     Once converged on a polynomial signal, backward Euler makes z_j the j-th backward difference
     of the samples over tau^j; Newton's backward-difference formula
@@ -122,7 +123,15 @@ def _unit_maps(order: int) -> np.ndarray:
 
 
 def state_dtype(size: int, channels: int) -> np.dtype:
-    """State record of a differentiator with ``size`` = n + 1 states and ``channels`` channels."""
+    """State record of a differentiator with ``size`` = n + 1 states and ``channels`` channels.
+
+    Parameters
+    ----------
+    size : int
+        Number of states, order + 1.
+    channels : int
+        Number of signals differentiated side by side.
+    """
     return _state_dtype(int(size), int(channels))
 
 
@@ -134,12 +143,32 @@ def _state_dtype(size: int, channels: int) -> np.dtype:
 
 
 def new_state(size: int, channels: int) -> np.ndarray:
-    """A zeroed state record (array of one element) of :func:`state_dtype`."""
+    """A zeroed state record (array of one element) of :func:`state_dtype`.
+
+    Parameters
+    ----------
+    size : int
+        Number of states, order + 1.
+    channels : int
+        Number of signals.
+    """
     return np.zeros(1, state_dtype(size, channels))
 
 
 def pack_parameters(gains: np.ndarray, alpha: float, roots: np.ndarray, scheme: str) -> np.ndarray:
-    """The parameter record (:data:`PARAMETERS`, array of one element) of a differentiator."""
+    """The parameter record (:data:`PARAMETERS`, array of one element) of a differentiator.
+
+    Parameters
+    ----------
+    gains : ndarray (n + 1,)
+        k_0..k_n, signal units^(1 - gamma_i) / s^(i+1).
+    alpha : float
+        Homogeneity parameter.
+    roots : ndarray (n + 1,) complex
+        Roots of the gain polynomial s^(n+1) + k_0 s^n + ... + k_n, 1/s.
+    scheme : {"euler", "taylor", "exact", "implicit"}
+        Discretisation.
+    """
     size = gains.size
     tol = 1e-12 * max(1.0, float(np.max(np.abs(roots))))
     real = sorted((r for r in roots if abs(r.imag) <= tol), key=lambda r: r.real)
