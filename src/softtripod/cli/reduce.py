@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._options import add_experiments_option, add_progress_option
+
 __all__ = ["add_parser", "run"]
 
 
@@ -24,7 +26,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     subparsers : argparse._SubParsersAction
         The top-level parser's subcommand registry.
     """
-    from ..experiments.manifest import EXPERIMENTS
     from ..fem.reduction import ReductionSettings
 
     defaults = ReductionSettings()
@@ -42,9 +43,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--no-report", action="store_true", help="skip the validation runs")
     parser.add_argument("--no-sweep", action="store_true",
                         help="skip the basis-size and sampled-element sweep of the report")
-    parser.add_argument("--experiments", nargs="+", choices=EXPERIMENTS, metavar="EXPERIMENT",
-                        help="paper experiments of the report (default all)")
-    parser.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
+    add_experiments_option(parser, "--experiments", "paper experiments of the report (default all)")
+    add_progress_option(parser)
     parser.set_defaults(func=run)
     return parser
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._options import add_engine_options, add_experiments_option, add_progress_option, check_workers
+
 __all__ = ["add_parser", "run"]
 
 
@@ -21,7 +23,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     subparsers : argparse._SubParsersAction
         The top-level parser's subcommand registry.
     """
-    from ..experiments.manifest import DEFAULT_MANIFEST, EXPERIMENTS
+    from ..experiments.manifest import DEFAULT_MANIFEST
 
     parser = subparsers.add_parser("reproduce", help="run the paper's experiments and write a report",
                                    description=__doc__.split("\n\n")[0])
@@ -30,10 +32,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="reduced run: coarse mesh, shorter runs, fewer variants (a few minutes)")
     parser.add_argument("--manifest", default=str(DEFAULT_MANIFEST),
                         help="reproduction manifest (default: scenarios/paper/reproduce.toml)")
-    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--only", nargs="+", choices=EXPERIMENTS, metavar="EXPERIMENT",
-                        help=f"run only these experiments ({', '.join(EXPERIMENTS)})")
-    parser.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
+    add_engine_options(parser, "--jobs", default_workers=2)
+    add_experiments_option(parser, "--only", "run only these experiments")
+    add_progress_option(parser)
     parser.add_argument("--plant", choices=("fem", "reduced"), default=None,
                         help="plant kind of every experiment (default: each scenario's)")
     parser.add_argument("--force", action="store_true",
@@ -52,17 +53,15 @@ def run(args: argparse.Namespace) -> int:
         Parsed arguments of :func:`add_parser`.
     """
     from .._io import check_output_dir
-    from ..errors import ConfigError
     from ..experiments.claims import evaluate_claims
     from ..experiments.report import fmt
     from ..experiments.reproduce import reproduce
 
-    if args.jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1; got {args.jobs}")
+    check_workers(args, "--jobs")
     check_output_dir(args.out)
-    rep = reproduce(args.out, quick=args.quick, manifest_path=args.manifest, jobs=args.jobs,
-                    show_progress=not args.no_progress, experiments=args.only, force=args.force,
-                    plant_kind=args.plant)
+    rep = reproduce(args.out, quick=args.quick, manifest_path=args.manifest, jobs=args.workers,
+                    show_progress=not args.no_progress, experiments=args.experiments,
+                    force=args.force, plant_kind=args.plant, scheduler=args.scheduler)
     for result in evaluate_claims(rep.metrics):
         verdict = "not run" if result.holds is None else ("holds" if result.holds else "does not hold")
         print(f"{result.claim.key:>18}: {fmt(result.measured):>8} (bound {fmt(result.claim.bound)}) {verdict}")

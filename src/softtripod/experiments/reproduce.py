@@ -10,7 +10,8 @@ The pipeline is data-driven (:mod:`softtripod.experiments.manifest`):
 2. the PID baseline is tuned on the step of Fig. 4 (:mod:`softtripod.experiments.pid_tuning`);
 3. each experiment's scenario runs once per controller variant (the variant's table replaces the
    scenario's [controller]; ``--quick`` merges the [quick] overrides: coarse mesh, shorter runs,
-   fewer variants), in worker processes;
+   fewer variants), on the study engine (:class:`~softtripod.experiments.engine.Engine`: a local
+   Dask cluster, or an existing one given by its scheduler's address);
 4. metrics (true P against the reference) go to ``metrics.json``, each run's log to
    ``runs/<experiment>/<controller>.csv``; :mod:`softtripod.experiments.paper_report` draws the
    figures and writes the report.
@@ -21,11 +22,10 @@ is recorded with its error type and message and null metrics; it does not stop t
 
 from __future__ import annotations
 
-import concurrent.futures as cf
+import contextlib
 import copy
 import dataclasses
 import json
-import multiprocessing
 import shutil
 import time
 from pathlib import Path
@@ -34,7 +34,7 @@ import numpy as np
 
 from .._io import atomic_path, atomic_write
 from ..config import from_dict, load_toml
-from ..errors import ConfigError, SofttripodError, UnstableGainsError
+from ..errors import ConfigError, ParameterError, SofttripodError, UnstableGainsError
 from ..simulation import metrics as _metrics
 from .manifest import DEFAULT_MANIFEST, EXPERIMENTS, METRICS, Manifest, load_manifest
 
@@ -397,10 +397,12 @@ def _tune_job(manifest: Manifest, model_path: str, quick: bool, out_dir: str):
     return tuning
 
 
-def _pool(jobs: int):
-    if jobs <= 1:
+def _engine(jobs: int, scheduler: str | None):
+    """The engine of the runs (None: everything in this process, for jobs = 1 on no cluster)."""
+    if jobs <= 1 and scheduler is None:
         return None
-    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    from .engine import Engine
+    return Engine(scheduler, jobs)
 
 
 def _dedupe_key(spec: RunSpec) -> str:
@@ -501,7 +503,7 @@ def reference_reach(manifest: Manifest, experiments, quick: bool) -> dict | None
 
 def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs: int = 2,
               show_progress: bool = True, experiments=None, force: bool = False,
-              plant_kind: str | None = None) -> Reproduction:
+              plant_kind: str | None = None, scheduler: str | None = None) -> Reproduction:
     """Run the whole reproduction and write ``metrics.json``, the logs, the figures and the report.
 
     Parameters
@@ -513,7 +515,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     manifest_path : str or Path
         The manifest (default ``scenarios/paper/reproduce.toml``).
     jobs : int
-        Worker processes (1 = everything in this process).
+        Worker processes of the local Dask cluster (1 = everything in this process).
     show_progress : bool
         Show a tqdm progress bar (on stderr).
     experiments : sequence of str, optional
@@ -522,6 +524,10 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         Run even when a run's estimate exceeds the limits (:func:`check_resources`).
     plant_kind : {"fem", "reduced"}, optional
         Replace the [plant] kind of every scenario (identification included).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``): the runs go to its workers
+        (``jobs`` is then ignored). The workers write the run logs, so ``out_dir`` must be on a
+        file system they share.
 
     Returns
     -------
@@ -533,12 +539,12 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
 
     tic = time.perf_counter()
     if not isinstance(jobs, int) or jobs < 1:
-        raise ValueError(f"The 'jobs' parameter of reproduce must be an integer >= 1; got {jobs!r}")
+        raise ParameterError(f"The 'jobs' parameter of reproduce must be an integer >= 1; got {jobs!r}")
     chosen = list(EXPERIMENTS if experiments is None else experiments)
     bad = [e for e in chosen if e not in EXPERIMENTS]
     if bad:
-        raise ValueError(f"The 'experiments' parameter of reproduce must name experiments of "
-                         f"{', '.join(EXPERIMENTS)}; got {bad[0]!r}")
+        raise ParameterError(f"The 'experiments' parameter of reproduce must name experiments "
+                             f"of {', '.join(EXPERIMENTS)}; got {bad[0]!r}")
     manifest = load_manifest(manifest_path)
     if plant_kind is not None:
         manifest = _with_plant_kind(manifest, plant_kind)
@@ -563,7 +569,8 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     done_keys: dict = {}
     pending_pid = [(exp, ctrl) for exp, ctrl in plan if ctrl == "pid"]
     first = [spec_of(exp, ctrl) for exp, ctrl in plan if ctrl != "pid"]
-    pool = _pool(jobs)
+    stack = contextlib.ExitStack()
+    engine = _engine(jobs, scheduler)
     tuning = None
     tuning_failure = None
 
@@ -587,8 +594,11 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         return dataclasses.replace(original, experiment=spec.experiment, controller=spec.controller)
 
     bar.set_description("experiments")
+    futures = {}
     try:
-        if pool is None:
+        if engine is not None:
+            engine = stack.enter_context(engine)
+        if engine is None:
             if needs_pid:
                 try:
                     tuning = _tune_job(manifest, str(model_path), quick, str(out_dir))
@@ -601,10 +611,9 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
                 origin_logs.setdefault(key, spec.log_path)
                 record(duplicate(spec, done_keys[key]) if key in done_keys else execute_run(spec), key)
         else:
-            futures = {}
             waiting = {}
             if needs_pid:
-                futures[pool.submit(_tune_job, manifest, str(model_path), quick, str(out_dir))] = None
+                futures[engine.submit(_tune_job, manifest, str(model_path), quick, str(out_dir))] = None
             for spec in first:
                 key = _dedupe_key(spec)
                 if key in waiting:
@@ -612,9 +621,9 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
                     continue
                 waiting[key] = []
                 origin_logs[key] = spec.log_path
-                futures[pool.submit(execute_run, spec)] = (spec, key)
+                futures[engine.submit(execute_run, spec)] = (spec, key)
             while futures:
-                finished, _ = cf.wait(list(futures), return_when=cf.FIRST_COMPLETED)
+                finished, _ = engine.wait_any(futures)
                 for future in finished:
                     item = futures.pop(future)
                     if item is None:
@@ -625,7 +634,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
                         bar.update(1)
                         for exp, ctrl in pending_pid:
                             spec = spec_of(exp, ctrl, gains_of(tuning))
-                            futures[pool.submit(execute_run, spec)] = (spec, _dedupe_key(spec))
+                            futures[engine.submit(execute_run, spec)] = (spec, _dedupe_key(spec))
                         continue
                     spec, key = item
                     outcome = future.result()
@@ -633,8 +642,9 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
                     for twin in waiting.get(key, []):
                         record(duplicate(twin, outcome), key)
     finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+        with stack:
+            if engine is not None:
+                engine.cancel(futures)
         bar.close()
     metrics = {exp: {ctrl: outcomes[exp][ctrl].metrics for ctrl in manifest.controllers_for(exp, quick)
                      if ctrl in outcomes[exp]} for exp in chosen}

@@ -17,6 +17,7 @@ Units: mm, kg, s, rad; forces mN; moduli kPa.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time as _time
 from typing import Literal
@@ -30,7 +31,8 @@ from ..fem.tripod import Tripod
 from .disturbances import AddedMass, Push
 from .plant import Plant
 
-__all__ = ["FemPlantConfig", "FemTripodPlant", "build_fem_plant", "DEFAULT_INTERNAL_DT_S"]
+__all__ = ["FemPlantConfig", "FemTripodPlant", "build_fem_plant", "shared_tripod",
+           "DEFAULT_INTERNAL_DT_S"]
 
 #: Default internal FEM step, s: chosen by the study in docs/fem_convergence.md.
 DEFAULT_INTERNAL_DT_S = 0.01
@@ -106,6 +108,31 @@ class FemPlantConfig:
                              f"got {self.internal_dt_s!r}")
 
 
+@functools.lru_cache(maxsize=8)
+def _cached_tripod(mesh: str, young_kPa: float, poisson: float, mass_kg: float, law: str,
+                   top_piece_young_kPa: float, mass_damping: float, damping: float) -> Tripod:
+    return Tripod(level=mesh, young_kPa=young_kPa, poisson=poisson, mass_kg=mass_kg, law=law,
+                  top_piece_young_kPa=top_piece_young_kPa, rayleigh_mass=mass_damping,
+                  rayleigh_stiffness=damping)
+
+
+def shared_tripod(config: FemPlantConfig) -> Tripod:
+    """The :class:`Tripod` of ``config``, built once per process and shared by every plant.
+
+    A Tripod holds the mesh, the regions and the marker geometry, and is not changed by the
+    plants that use it (each reset builds its own FEM model), so the runs of a study or a
+    reproduction on one worker mesh and load the rest pose once per material, not once per run.
+
+    Parameters
+    ----------
+    config : FemPlantConfig
+        Mesh level and material (the integrator settings do not enter the key).
+    """
+    return _cached_tripod(config.mesh, float(config.young_kPa), float(config.poisson),
+                          float(config.mass_kg), config.law, float(config.top_piece_young_kPa),
+                          float(config.mass_damping), float(config.damping))
+
+
 def build_fem_plant(table: dict, disturbances=(), path: str = "plant") -> "FemTripodPlant":
     """Build the FEM plant from a scenario's [plant] table (strict; the key "kind" is ignored).
 
@@ -122,12 +149,17 @@ def build_fem_plant(table: dict, disturbances=(), path: str = "plant") -> "FemTr
     ------
     ConfigError
         Unknown key, wrong type or bad value, naming the dotted key.
+
+    Notes
+    -----
+    The plant's tripod is :func:`shared_tripod` (one per material and mesh in a process).
     """
     if not isinstance(table, dict):
         raise ConfigError(f"'{path}' must be a table; got {table!r}")
     body = {k: v for k, v in table.items() if k != "kind"}
     config = from_dict(FemPlantConfig, body, path)
-    return FemTripodPlant(config=config, disturbances=tuple(disturbances))
+    return FemTripodPlant(config=config, disturbances=tuple(disturbances),
+                          tripod=shared_tripod(config))
 
 
 class FemTripodPlant(Plant):
