@@ -123,3 +123,17 @@ def test_a_failed_pid_tuning_is_reported_and_the_rest_runs(plan, tmp_path):
     assert rep.outcomes["step_y"]["proposed"].failure is None
     report = (tmp_path / "o" / "report.md").read_text()
     assert "The tuning failed" in report and "Failed runs" in report
+
+
+def test_reproduce_on_a_two_worker_engine_gives_the_in_process_numbers(plan_writer, tmp_path):
+    plan = plan_writer(tmp_path, controllers=["proposed", "proposed_no_compensation"])
+    serial = reproduce(tmp_path / "serial", quick=True, manifest_path=plan, jobs=1,
+                       show_progress=False, experiments=["push", "mass"])
+    engine = reproduce(tmp_path / "engine", quick=True, manifest_path=plan, jobs=2,
+                       show_progress=False, experiments=["push", "mass"])
+    assert engine.metrics == serial.metrics
+    assert set(engine.metrics["push"]) == {"proposed", "proposed_no_compensation"}
+    for exp in ("push", "mass"):
+        for ctrl in engine.metrics[exp]:
+            assert (tmp_path / "engine" / "runs" / exp / f"{ctrl}.csv").read_bytes() == \
+                (tmp_path / "serial" / "runs" / exp / f"{ctrl}.csv").read_bytes()

@@ -42,7 +42,7 @@ def paired(table, first: str, second: str):
     keys = ["scenario", "seed", *FACTORS]
     a = table[table["controller"] == first].set_index(keys)
     b = table[table["controller"] == second].set_index(keys)
-    return a.join(b, lsuffix="_a", rsuffix="_b", how="inner").reset_index()
+    return a.merge(b, left_index=True, right_index=True, suffixes=("_a", "_b")).reset_index()
 
 
 def _interval_text(iv) -> str:
