@@ -2,8 +2,8 @@
 
 :class:`Engine` is a context manager. With ``scheduler`` it connects to an existing cluster (the
 address a ``dask scheduler`` prints, e.g. ``tcp://10.0.0.5:8786``); without, it starts a
-``LocalCluster`` of ``workers`` single-threaded worker processes on 127.0.0.1 (no dashboard on a
-fixed port) and stops it on exit. The work functions must be picklable top-level functions; they
+``LocalCluster`` of ``workers`` single-threaded worker processes on 127.0.0.1 (the scheduler's
+HTTP server on a free loopback port, never a fixed one) and stops it on exit. The work functions must be picklable top-level functions; they
 receive small picklable items (a scenario table, not a plant) and rebuild everything on the
 worker, where meshes and FEM caches are kept per process (see
 :func:`softtripod.simulation.fem_plant.shared_tripod`).
@@ -97,12 +97,12 @@ class Engine:
             except (OSError, TimeoutError) as exc:
                 raise ConfigError(f"cannot reach the Dask scheduler at {self.scheduler}: {exc}") from exc
             return self
-        workers = os.cpu_count() or 1 if self.workers is None else self.workers
+        workers = (os.cpu_count() or 1) if self.workers is None else self.workers
         if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
             raise ParameterError(f"The 'workers' parameter of Engine must be an integer >= 1; "
                                  f"got {self.workers!r}")
         self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                     host="127.0.0.1", dashboard_address=None,
+                                     host="127.0.0.1", dashboard_address="127.0.0.1:0",
                                      silence_logs=logging.CRITICAL)
         try:
             self._client = Client(self._cluster)

@@ -5,6 +5,9 @@ scenario from its table (the FEM tripod's mesh and pose come from the worker's c
 :func:`softtripod.simulation.fem_plant.shared_tripod`), runs it, and returns one row. It never
 raises: a failed run gives a row with the error text and null metrics.
 
+Each row also has the run's wall-clock and CPU time on its worker (``wall_s``, ``cpu_s``, s; CPU
+time is what sizes a study on a loaded machine).
+
 Success: the run finished and, for a set-point reference, settled within its duration (the
 settling band of its [metrics]); for a tracking reference, its RMS error after the transient is
 within the band.
@@ -23,7 +26,7 @@ __all__ = ["ROW_COLUMNS", "execute_study_run", "failed_row"]
 
 #: The columns of the results table, in order.
 ROW_COLUMNS = ("run_id", "scenario", "controller", "seed", *FACTORS, "plant", "duration_s",
-               *METRICS, "success", "wall_s", "error")
+               *METRICS, "success", "wall_s", "cpu_s", "error")
 
 
 def _base_row(run: StudyRun) -> dict:
@@ -49,7 +52,7 @@ def failed_row(run: StudyRun, error: str, wall_s: float = 0.0) -> dict:
     """
     row = _base_row(run)
     row.update({key: None for key in METRICS})
-    row.update({"success": False, "wall_s": float(wall_s), "error": error})
+    row.update({"success": False, "wall_s": float(wall_s), "cpu_s": None, "error": error})
     return row
 
 
@@ -64,7 +67,7 @@ def execute_study_run(run: StudyRun) -> dict:
     from ..reproduce import experiment_metrics
     from ..scenario import Scenario, run_scenario
 
-    tic = time.perf_counter()
+    tic, cpu = time.perf_counter(), time.process_time()
     try:
         scenario = Scenario.from_dict(run.data, base_dir=run.base_dir)
         result = run_scenario(scenario)
@@ -78,5 +81,6 @@ def execute_study_run(run: StudyRun) -> dict:
     else:
         rms = metrics["rms_error_mm"]
         success = rms is not None and rms <= scenario.metrics.band_mm
-    row.update({"success": bool(success), "wall_s": time.perf_counter() - tic, "error": None})
+    row.update({"success": bool(success), "wall_s": time.perf_counter() - tic,
+                "cpu_s": time.process_time() - cpu, "error": None})
     return row

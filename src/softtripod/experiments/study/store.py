@@ -33,7 +33,8 @@ def _schema():
 
         types = {"run_id": pa.string(), "scenario": pa.string(), "controller": pa.string(),
                  "seed": pa.int64(), "plant": pa.string(), "duration_s": pa.float64(),
-                 "success": pa.bool_(), "wall_s": pa.float64(), "error": pa.string()}
+                 "success": pa.bool_(), "wall_s": pa.float64(), "cpu_s": pa.float64(),
+                 "error": pa.string()}
         for name, factor in FACTORS.items():
             types[name] = pa.string() if factor.lower is None else pa.float64()
         for name in METRICS:
