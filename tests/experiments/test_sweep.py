@@ -187,3 +187,32 @@ def test_the_sweep_command_as_the_docs_show_it(tmp_path):
     study = load_study(ROOT / args[0]).with_quick()
     assert len(table) == study.quick.points * len(study.quick.seeds) * len(study.controllers)
     assert (tmp_path / "study" / "report.html").exists()
+
+
+def test_tuned_parameters_are_applied_and_reported(tmp_path, plan_writer):
+    from softtripod.experiments.study.report import report_blocks
+    from softtripod.experiments.study.runs import failed_row
+
+    path = write_study(tmp_path, plan_writer)
+    before = plan_runs(load_study(path), {"paper": "paper"})
+    (tmp_path / "tuned.toml").write_text(
+        "[controllers.pid]\nsettling_time_s = 0.4\n\n[controllers.proposed.differentiator]\n"
+        "L = 5000.0\n\n[tuning]\nbudget = 20\n")
+    path.write_text('tuned = "tuned.toml"\n' + path.read_text())
+    study = load_study(path)
+    runs = plan_runs(study, {"paper": "paper"})
+    pid = next(r for r in runs if r.controller == "pid").data["controller"]
+    proposed = next(r for r in runs if r.controller == "proposed").data["controller"]
+    assert pid == {"kind": "pid", "settling_time_s": 0.4}
+    assert proposed["differentiator"] == {"method": "hosm", "order": 2, "L": 5000.0}
+    assert proposed["settling_time_s"] == 0.15
+    # the tuned runs are other runs: a study resumed with a new tuned file runs them anew
+    assert not {r.run_id for r in runs} & {r.run_id for r in before}
+    # every run failed: the report still says what was run and with which parameters
+    table = pd.DataFrame([failed_row(r, "RuntimeError: x") for r in runs])
+    text = "\n".join(str(b) for b in report_blocks(study, table, {}))
+    assert "Tuned parameters" in text and "settling_time_s = 0.4" in text
+    assert "too few paired runs" in text and "RuntimeError: x" in text
+    (tmp_path / "tuned.toml").write_text("[controllers.smc]\nsettling_time_s = 0.4\n")
+    with pytest.raises(ConfigError, match="'smc', which is not in the study's"):
+        plan_runs(load_study(path), {"paper": "paper"})

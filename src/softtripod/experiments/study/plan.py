@@ -103,8 +103,8 @@ class Study:
     duration_s : float, optional
         Simulated time of every run, s (default: each scenario's).
     tuned : str, optional
-        A tuned-parameters TOML (``[controllers.<name>]`` tables of keyword parameters) applied
-        on top of the controller tables.
+        A tuned-parameters TOML (``[controllers.<name>]`` tables of keyword parameters, merged
+        over the study's controller tables of the same name; other tables in it are ignored).
     controllers : dict
         Name -> ``[controller]`` table (replacing the scenario's); empty = the scenario's own,
         named "scenario".
@@ -301,10 +301,14 @@ def controller_tables(study: Study) -> dict[str, dict | None]:
     tuned = {}
     if study.tuned is not None:
         data = load_toml(study.path(study.tuned))
-        if set(data) - {"controllers"} or not isinstance(data.get("controllers", {}), dict):
-            raise ConfigError(f"{study.tuned}: a tuned-parameters file holds only "
-                              f"[controllers.<name>] tables")
-        tuned = data.get("controllers", {})
+        tuned = data.get("controllers")
+        if not isinstance(tuned, dict) or not all(isinstance(t, dict) for t in tuned.values()):
+            raise ConfigError(f"'tuned': {study.tuned} must hold [controllers.<name>] tables of "
+                              f"keyword parameters")
+        unknown = sorted(set(tuned) - set(study.controllers))
+        if unknown:
+            raise ConfigError(f"'tuned': {study.tuned} tunes {unknown[0]!r}, which is not in the "
+                              f"study's [controllers] ({', '.join(study.controllers)})")
     return {name: _merge(table, tuned.get(name, {})) for name, table in study.controllers.items()}
 
 
