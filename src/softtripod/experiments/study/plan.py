@@ -26,10 +26,11 @@ import numpy as np
 
 from ...config import from_dict, load_toml
 from ...errors import ConfigError
+from ..reproduce import _merge
 from .factors import FACTORS, MODEL_FACTOR, SCENARIO_MODEL, apply_factors, nominal_factors
 
 __all__ = ["Sampling", "QuickOverrides", "Study", "StudyRun", "load_study", "plan_runs",
-           "FEM_CONDENSED"]
+           "design_points", "controller_tables", "run_id", "FEM_CONDENSED"]
 
 #: The ``[models]`` value computed by the sweep: the FEM tripod condensed at the run's u0.
 FEM_CONDENSED = "fem-condensed"
@@ -276,16 +277,6 @@ class StudyRun:
     factors: dict
     data: dict
     base_dir: str
-
-
-def _merge(base: dict, override: dict) -> dict:
-    out = copy.deepcopy(base)
-    for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
 
 
 def controller_tables(study: Study) -> dict[str, dict | None]:
