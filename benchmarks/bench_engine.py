@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import math
 import os
 import time
 from pathlib import Path
@@ -61,12 +62,20 @@ def check(rows: list[dict]) -> None:
         raise SystemExit(f"benchmark runs failed: {failed[0]}")
 
 
-def timed_engine(workers: int, runs: list[StudyRun]) -> float:
+def timed_engine(workers: int, runs: list[StudyRun], no_ops: int = 0) -> tuple[float, float, float]:
+    """(wall s, worker CPU s summed over the runs, wall s per no-op task) on a local cluster."""
     with Engine(workers=workers) as engine:
         check(engine.map(execute_study_run, runs[:workers]))   # warm every worker
         tic = time.perf_counter()
-        check(engine.map(execute_study_run, runs))
-        return time.perf_counter() - tic
+        rows = engine.map(execute_study_run, runs)
+        wall = time.perf_counter() - tic
+        check(rows)
+        per_task = 0.0
+        if no_ops:
+            tic = time.perf_counter()
+            engine.map(math.sqrt, [float(i) for i in range(no_ops)])
+            per_task = (time.perf_counter() - tic) / no_ops
+        return wall, sum(row["cpu_s"] for row in rows), per_task
 
 
 def main() -> None:
@@ -79,21 +88,23 @@ def main() -> None:
     pid = load_study(STUDY).controllers["pid"]
     long_runs = make_runs({"pid": pid}, LONG_S, args.long)
     check([execute_study_run(long_runs[0])])                    # warm this process
-    tic = time.perf_counter()
+    tic, cpu = time.perf_counter(), time.process_time()
     check([execute_study_run(run) for run in long_runs])
-    serial = time.perf_counter() - tic
-    one = timed_engine(1, long_runs)
-    two = timed_engine(2, long_runs)
+    serial, serial_cpu = time.perf_counter() - tic, time.process_time() - cpu
+    one, one_cpu, per_task = timed_engine(1, long_runs, no_ops=200)
+    two, two_cpu, _ = timed_engine(2, long_runs)
     n = len(long_runs)
     print(f"\n{n} runs of {LONG_S:g} s simulated (PID, general runner), {serial / n:.2f} s each in "
           f"one process")
-    print(f"| | wall, s | runs/s |")
-    print(f"|---|---|---|")
-    for label, wall in (("one process (no engine)", serial), ("engine, 1 worker", one),
-                        ("engine, 2 workers", two)):
-        print(f"| {label} | {wall:.2f} | {n / wall:.3f} |")
+    print("| | wall, s | runs/s | CPU of the runs, s |")
+    print("|---|---|---|---|")
+    for label, wall, cpu_s in (("one process (no engine)", serial, serial_cpu),
+                               ("engine, 1 worker", one, one_cpu), ("engine, 2 workers", two, two_cpu)):
+        print(f"| {label} | {wall:.2f} | {n / wall:.3f} | {cpu_s:.2f} |")
     print(f"engine overhead per run, 1 worker against one process: {(one - serial) / n * 1e3:+.0f} ms "
           f"({(one / serial - 1) * 100:+.1f} %; goal within 5 %)")
+    print(f"dispatch cost per task (200 no-op tasks, 1 worker): {per_task * 1e3:.2f} ms "
+          f"({per_task / (serial / n) * 100:.2f} % of one run here)")
     print(f"1 -> 2 workers: {one / two:.2f}x (goal >= 1.8x)")
 
     study = load_study(STUDY)

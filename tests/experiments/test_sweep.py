@@ -216,3 +216,16 @@ def test_tuned_parameters_are_applied_and_reported(tmp_path, plan_writer):
     (tmp_path / "tuned.toml").write_text("[controllers.smc]\nsettling_time_s = 0.4\n")
     with pytest.raises(ConfigError, match="'smc', which is not in the study's"):
         plan_runs(load_study(path), {"paper": "paper"})
+
+
+def test_sweep_command_errors(tmp_path, capsys):
+    from softtripod.cli.main import main
+
+    assert main(["sweep", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")]) == 1
+    assert "none.toml" in capsys.readouterr().err
+    assert main(["sweep", "x.toml", "--out", str(tmp_path / "o"), "--workers", "0"]) == 1
+    assert "--workers must be >= 1; got 0" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text('scenarios = ["s.toml"]\n[sampling]\nmethod = "lhs"\n')
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 1
+    assert "'points' >= 1" in capsys.readouterr().err
