@@ -5,7 +5,7 @@ mm, s, kg and rad throughout (degrees only at servo interfaces); see ``docs/desi
 
 The flat namespace below re-exports the main names of every layer (``st.NominalModel``,
 ``st.LevantDifferentiator``, ``st.CompensatingController``, ``st.FemTripodPlant``,
-``st.run_closed_loop``, ``st.reproduce``, ...). Layers are imported on first use, so that
+``st.run_closed_loop``, ``st.reproduce``, ``st.sweep``, ...). Layers are imported on first use, so that
 ``import softtripod`` (and the command line) stays fast; the subpackages hold the full APIs.
 """
 
@@ -38,6 +38,8 @@ _LAZY = {
         "identify", "fit_nominal_model", "named_excitation")},
     **{name: "softtripod.experiments" for name in (
         "Scenario", "load_scenario", "run_scenario", "reproduce")},
+    "Engine": "softtripod.experiments.engine",
+    **{name: "softtripod.experiments.study" for name in ("load_study", "sweep")},
 }
 
 __all__ = list(errors.__all__) + sorted(_LAZY)
