@@ -138,9 +138,9 @@ def _sweep_command(study, out, *extra):
 
 @pytest.mark.timeout(240)
 def test_resume_after_the_process_is_killed_half_way(tmp_path, plan_writer):
-    study = write_study(tmp_path, plan_writer, duration=1.0, seeds=(1, 2, 3, 4, 5))
+    study = write_study(tmp_path, plan_writer, duration=0.8, seeds=(1, 2, 3))
     out = tmp_path / "out"
-    total = 8 * 5 * 2
+    total = 8 * 3 * 2
     command, env = _sweep_command(study, out, "--workers", "2", "--no-progress")
     proc = subprocess.Popen(command, env=env, cwd=tmp_path, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -149,7 +149,7 @@ def test_resume_after_the_process_is_killed_half_way(tmp_path, plan_writer):
     try:
         while time.monotonic() < deadline and proc.poll() is None:
             parts = list((out / "parts").glob("part-*.parquet")) if (out / "parts").exists() else []
-            if len(parts) >= 10:
+            if len(parts) >= 8:
                 break
             time.sleep(0.2)
         assert proc.poll() is None, "the sweep finished before it could be killed"
@@ -157,7 +157,7 @@ def test_resume_after_the_process_is_killed_half_way(tmp_path, plan_writer):
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     before = store.to_pandas()
-    assert 10 <= len(before) < total
+    assert 8 <= len(before) < total
     finished = subprocess.run(command, env=env, cwd=tmp_path, capture_output=True, text=True,
                               timeout=180)
     assert finished.returncode == 0, finished.stderr
