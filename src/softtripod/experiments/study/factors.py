@@ -5,27 +5,22 @@ Every factor is a number (or, for ``model``, a name) written onto the keys of a 
 own value, which is still written in every row of the results (its "nominal" value), so that
 every row carries every factor.
 
-========================  =====  =====================================  ==================================
-factor                    unit   nominal plant (``kind = "nominal"``)   FEM plant (``kind = "fem"``)
-========================  =====  =====================================  ==================================
-``young_scale``           -      multiplies ``uncertainty``             multiplies ``plant.young_kPa``
-                                 ``stiffness_scale``, ``input_scale``
-                                 and ``damping_scale`` (see below)
-``damping_scale``         -      multiplies ``uncertainty.damping_``    multiplies ``plant.damping`` (the
-                                 ``scale`` (s_v, A_v)                   Rayleigh stiffness coefficient)
-``added_mass_kg``         kg     a permanent ``[[disturbance]]`` type = "mass" from t = 0 on leg 1, half
-                                 way along (none at 0), both plants
-``servo_lag_s``           s      ``servo.time_constant_s``
-``servo_dead_band_rad``   rad    ``servo.dead_band_rad``
-``capture_rate_hz``       Hz     ``sensor.rate_hz``; a given ``run.dt_s`` is rescaled to keep its steps per
-                                 frame
-``latency_s``             s      ``sensor.latency_s``
-``noise_mm``              mm     ``sensor.noise_mm`` (standard deviation per marker coordinate)
-``drop_probability``      -      ``sensor.drop_probability``
-``model``                 name   the controller's ``[model]`` (a name of the study's ``[models]``;
-                                 "scenario" = the scenario's own). The nominal plant keeps the scenario's
-                                 model as its truth (``plant.model``)
-========================  =====  =====================================  ==================================
+- ``young_scale`` (-): nominal plant: multiplies the truth's A_p, B and A_v (``uncertainty``
+  ``stiffness_scale``, ``input_scale``, ``damping_scale``; see below); FEM plant: multiplies
+  ``plant.young_kPa``;
+- ``damping_scale`` (-): nominal: multiplies A_v (``uncertainty.damping_scale``); FEM: multiplies
+  ``plant.damping`` (the Rayleigh stiffness coefficient);
+- ``added_mass_kg`` (kg): a permanent ``[[disturbance]]`` type = "mass" from t = 0 on leg 1, half
+  way along (none at 0), on both plants;
+- ``servo_lag_s`` (s), ``servo_dead_band_rad`` (rad): ``servo.time_constant_s``,
+  ``servo.dead_band_rad``;
+- ``capture_rate_hz`` (Hz): ``sensor.rate_hz``; a given ``run.dt_s`` is rescaled to keep its grid
+  steps per frame;
+- ``latency_s`` (s), ``noise_mm`` (mm, standard deviation per marker coordinate),
+  ``drop_probability`` (-): the ``[sensor]`` keys of the same names;
+- ``model`` (a name of the study's ``[models]``; "scenario" = the scenario's own): the
+  controller's ``[model]``; the nominal plant keeps the scenario's model as its truth
+  (``plant.model``).
 
 Young's modulus on the nominal plant: the FEM tripod is linear-elastic in E at small strain and
 its servos impose displacements, so the condensed model (Section III-B) scales as a whole with E:
