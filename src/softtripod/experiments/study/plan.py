@@ -22,8 +22,6 @@ import math
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
-
 from ...config import from_dict, load_toml
 from ...errors import ConfigError
 from ..reproduce import _merge

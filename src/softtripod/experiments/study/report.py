@@ -11,21 +11,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from ...config import dumps_toml, load_toml
 from ..report import fmt, write_report
 from .factors import FACTORS
 from .stats import bootstrap_mean, verdict
 
-__all__ = ["MODEL_ERRORS", "paired", "verdict_rows", "report_blocks", "write_study_report"]
+__all__ = ["MODEL_ERRORS", "varied", "paired", "verdict_rows", "report_blocks", "write_study_report"]
 
 #: The factors shown as model errors in the box plots.
 MODEL_ERRORS = ("model", "young_scale", "damping_scale", "added_mass_kg")
 
 
 def varied(study, table) -> list[str]:
-    """The factors with more than one value in ``table`` (in the order of :data:`FACTORS`)."""
+    """The factors with more than one value in ``table`` (in the order of :data:`FACTORS`).
+
+    Parameters
+    ----------
+    study : Study
+        The study (its ``[factors]``).
+    table : pandas.DataFrame
+        Its rows.
+    """
     return [f for f in FACTORS if f in study.factors and table[f].nunique() > 1]
 
 
