@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from ...config import from_dict, load_toml
-from ...errors import ConfigError
+from ...errors import ConfigError, ParameterError
 from ..reproduce import _merge
 from .factors import FACTORS, MODEL_FACTOR, SCENARIO_MODEL, apply_factors, nominal_factors
 
@@ -57,11 +57,11 @@ class Sampling:
 
     def __post_init__(self):
         if self.method == "lhs" and (self.points is None or self.points < 1):
-            raise ValueError("method = \"lhs\" needs 'points' >= 1")
+            raise ParameterError("method = \"lhs\" needs 'points' >= 1")
         if self.method == "grid" and self.points is not None:
-            raise ValueError("'points' applies only to method = \"lhs\"")
+            raise ParameterError("'points' applies only to method = \"lhs\"")
         if not self.seeds or any(s < 0 for s in self.seeds) or len(set(self.seeds)) != len(self.seeds):
-            raise ValueError(f"'seeds' must be distinct integers >= 0; got {self.seeds!r}")
+            raise ParameterError(f"'seeds' must be distinct integers >= 0; got {self.seeds!r}")
 
 
 @dataclasses.dataclass(frozen=True)
