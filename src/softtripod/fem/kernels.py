@@ -279,13 +279,19 @@ def element_rotations(x, tets, grads, rot):
 
 
 @njit(cache=True)
-def element_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, out, rot_out):
-    """Accumulate internal forces (+ beta K_w v if beta != 0) into ``out`` (N, 3), mN.
+def assemble_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, weights, kind, V,
+                    per_element, out, rot_out):
+    """The element loop of every internal-force assembly: sum_e w_e (f_int,e(x) + beta K_w,e v).
 
-    K_w = R K0 R^T is the warped (co-rotated rest) stiffness used for Rayleigh damping, with the
-    element rotations ``rot`` (M, 3, 3) given by the caller (any shape when beta == 0). When
-    ``rot_out`` has M rows, the polar rotation of every element at x is stored there.
-    Returns (stored energy in uJ = mN mm, number of inverted elements).
+    Two targets. Nodal forces (``kind`` empty): out (N, 3) += the element forces, mN. Projected
+    (``kind`` (n, ) and ``V`` (n, 3, r) given): out[t] (r,) += V_e^T f_e over the element's free
+    nodes (kind < 0; a node's basis rows are V[node]), with t = e when ``per_element`` (out (M, r),
+    the ECSW training matrix) and t = 0 otherwise (out (1, r), the reduced force).
+
+    ``weights`` (M,) scale each element (empty: 1, the full mesh); ``rot`` (M, 3, 3) are the
+    element rotations of the damping (any shape when beta == 0); when ``rot_out`` has M rows, the
+    polar rotation of every element at x is stored there. Returns (weighted stored energy in
+    uJ = mN mm, number of inverted elements; those add nothing).
     """
     F = np.empty((3, 3))
     R = np.empty((3, 3))
@@ -295,10 +301,14 @@ def element_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, out, rot_out
     dP = np.empty((3, 3))
     tmp = np.empty((3, 3))
     A = np.empty((3, 3))
+    fe = np.empty((4, 3))
     energy = 0.0
     inverted = 0
     damp = beta != 0.0
     store = rot_out.shape[0] == tets.shape[0]
+    weighted = weights.size > 0
+    projected = kind.size > 0
+    r = V.shape[2]
     for e in range(tets.shape[0]):
         _deformation_gradient(x, tets, grads, e, F)
         if law == 0:
@@ -308,7 +318,8 @@ def element_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, out, rot_out
         if not (_det3(F) > 0.0) or not np.isfinite(psi):
             inverted += 1
             continue
-        energy += vol[e] * psi
+        we = weights[e] if weighted else 1.0
+        energy += we * vol[e] * psi
         if store:
             if law != 0:
                 _polar_with_inverse(F, S, R, tmp)
@@ -321,15 +332,148 @@ def element_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, out, rot_out
             for a in range(3):
                 for b in range(3):
                     P[a, b] += beta * dP[a, b]
-        ve = vol[e]
+        # f_i = w V P grad N_i
+        wv = we * vol[e]
         for i in range(4):
-            n = tets[e, i]
             g0 = grads[e, i, 0]
             g1 = grads[e, i, 1]
             g2 = grads[e, i, 2]
             for a in range(3):
-                out[n, a] += ve * (P[a, 0] * g0 + P[a, 1] * g1 + P[a, 2] * g2)
+                fe[i, a] = wv * (P[a, 0] * g0 + P[a, 1] * g1 + P[a, 2] * g2)
+        if not projected:
+            for i in range(4):
+                n = tets[e, i]
+                for a in range(3):
+                    out[n, a] += fe[i, a]
+            continue
+        t = e if per_element else 0
+        for i in range(4):
+            n = tets[e, i]
+            if kind[n] >= 0:
+                continue
+            for j in range(r):
+                out[t, j] += V[n, 0, j] * fe[i, 0] + V[n, 1, j] * fe[i, 1] + V[n, 2, j] * fe[i, 2]
     return energy, inverted
+
+
+@njit(cache=True)
+def assemble_tangents(law, x, rot, tets, grads, vol, mu, lam, weights, scale, kind, V, coef_k,
+                      coef_w, slots, data, out):
+    """The element loop of every tangent assembly: sum_e w_e (coef_k K_e(x) + coef_w K_w,e).
+
+    K_e is the element tangent of the law (12 x 12, the exact derivative of the element forces,
+    from the directional derivatives dP of the stress), K_w,e = R K0 R^T the warped stiffness with
+    the rotations ``rot`` (read only when coef_w != 0). Two targets. CSR (``kind`` empty):
+    ``data[slots[e, r, c]]`` += the entries (slots -1 are left out). Projected (``kind``, ``V`` as
+    in :func:`assemble_forces`): out (r, r) += V_e^T K V_e over the free nodes; the columns of
+    clamp nodes are not computed. ``weights`` (M,) scale each element (empty: every element by
+    ``scale``). Returns the inverted count.
+    """
+    F = np.empty((3, 3))
+    R = np.empty((3, 3))
+    S = np.empty((3, 3))
+    P = np.empty((3, 3))
+    dF = np.zeros((3, 3))
+    dP = np.empty((3, 3))
+    dW = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    A = np.empty((3, 3))
+    Mm = np.empty((3, 3))
+    w = np.empty(3)
+    weighted = weights.size > 0
+    projected = kind.size > 0
+    plain = coef_k == 1.0 and coef_w == 0.0
+    r = out.shape[0]
+    Ke = np.empty((12, 12))
+    KV = np.empty((12, r))
+    inverted = 0
+    for e in range(tets.shape[0]):
+        _deformation_gradient(x, tets, grads, e, F)
+        if law == 0:
+            psi = _corot_stress(F, R, S, P, mu[e], lam[e], tmp)
+        else:
+            psi = _nh_stress(F, S, P, mu[e], lam[e])
+        if not (_det3(F) > 0.0) or not np.isfinite(psi):
+            inverted += 1
+            continue
+        sv = (weights[e] if weighted else scale) * vol[e]
+        for j in range(4):
+            for c in range(3):
+                col = 3 * j + c
+                if projected and kind[tets[e, j]] >= 0:
+                    for row in range(12):
+                        Ke[row, col] = 0.0
+                    continue
+                # dF for a unit displacement of node j along axis c: row c holds grad N_j.
+                for b in range(3):
+                    dF[c, b] = grads[e, j, b]
+                if law == 0:
+                    _corot_dstress(R, S, dF, dP, mu[e], lam[e], A, Mm, w)
+                else:
+                    _nh_dstress(F, S, dF, dP, mu[e], lam[e], A)
+                if coef_w != 0.0:
+                    _warped_dstress(rot[e], dF, dW, mu[e], lam[e], A)
+                    for a in range(3):
+                        for b in range(3):
+                            dP[a, b] = coef_k * dP[a, b] + coef_w * dW[a, b]
+                elif not plain:
+                    for a in range(3):
+                        for b in range(3):
+                            dP[a, b] = coef_k * dP[a, b]
+                for b in range(3):
+                    dF[c, b] = 0.0
+                for i in range(4):
+                    for a in range(3):
+                        Ke[3 * i + a, col] = sv * (dP[a, 0] * grads[e, i, 0]
+                                                   + dP[a, 1] * grads[e, i, 1]
+                                                   + dP[a, 2] * grads[e, i, 2])
+                if not projected:
+                    for row in range(12):
+                        slot = slots[e, row, col]
+                        if slot >= 0:
+                            data[slot] += Ke[row, col]
+        if not projected:
+            continue
+        # KV = K_e V_e (free columns only), then out += V_e^T KV (free rows only).
+        for row in range(12):
+            for j in range(r):
+                KV[row, j] = 0.0
+        for jn in range(4):
+            n = tets[e, jn]
+            if kind[n] >= 0:
+                continue
+            for c in range(3):
+                col = 3 * jn + c
+                for row in range(12):
+                    kv = Ke[row, col]
+                    if kv != 0.0:
+                        for j in range(r):
+                            KV[row, j] += kv * V[n, c, j]
+        for i in range(4):
+            n = tets[e, i]
+            if kind[n] >= 0:
+                continue
+            for a in range(3):
+                row = 3 * i + a
+                for j1 in range(r):
+                    vj = V[n, a, j1]
+                    if vj != 0.0:
+                        for j2 in range(r):
+                            out[j1, j2] += vj * KV[row, j2]
+    return inverted
+
+
+@njit(cache=True)
+def element_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, out, rot_out):
+    """Accumulate internal forces (+ beta K_w v if beta != 0) into ``out`` (N, 3), mN.
+
+    K_w = R K0 R^T is the warped (co-rotated rest) stiffness used for Rayleigh damping, with the
+    element rotations ``rot`` (M, 3, 3) given by the caller (any shape when beta == 0). When
+    ``rot_out`` has M rows, the polar rotation of every element at x is stored there.
+    Returns (stored energy in uJ = mN mm, number of inverted elements).
+    """
+    return assemble_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, np.empty(0),
+                           np.empty(0, dtype=np.int64), np.empty((0, 3, 0)), False, out, rot_out)
 
 
 @njit(cache=True)
@@ -458,46 +602,9 @@ def element_tangents(law, x, tets, grads, vol, mu, lam, slots, scale, data):
     ``slots[e, r, c]`` is the position in ``data`` of entry (dof r, dof c) of element e, or -1 for
     an entry that the target matrix leaves out (fixed DOFs). Returns the inverted count.
     """
-    F = np.empty((3, 3))
-    R = np.empty((3, 3))
-    S = np.empty((3, 3))
-    P = np.empty((3, 3))
-    dF = np.zeros((3, 3))
-    dP = np.empty((3, 3))
-    tmp = np.empty((3, 3))
-    A = np.empty((3, 3))
-    Mm = np.empty((3, 3))
-    w = np.empty(3)
-    inverted = 0
-    for e in range(tets.shape[0]):
-        _deformation_gradient(x, tets, grads, e, F)
-        if law == 0:
-            psi = _corot_stress(F, R, S, P, mu[e], lam[e], tmp)
-        else:
-            psi = _nh_stress(F, R, P, mu[e], lam[e])
-        if not (_det3(F) > 0.0) or not np.isfinite(psi):
-            inverted += 1
-            continue
-        sv = scale * vol[e]
-        for j in range(4):
-            for c in range(3):
-                # dF for a unit displacement of node j along axis c: row c holds grad N_j.
-                for b in range(3):
-                    dF[c, b] = grads[e, j, b]
-                if law == 0:
-                    _corot_dstress(R, S, dF, dP, mu[e], lam[e], A, Mm, w)
-                else:
-                    _nh_dstress(F, R, dF, dP, mu[e], lam[e], A)
-                for b in range(3):
-                    dF[c, b] = 0.0
-                col = 3 * j + c
-                for i in range(4):
-                    for a in range(3):
-                        slot = slots[e, 3 * i + a, col]
-                        if slot >= 0:
-                            data[slot] += sv * (dP[a, 0] * grads[e, i, 0] + dP[a, 1] * grads[e, i, 1]
-                                                + dP[a, 2] * grads[e, i, 2])
-    return inverted
+    return assemble_tangents(law, x, np.empty((1, 3, 3)), tets, grads, vol, mu, lam, np.empty(0),
+                             scale, np.empty(0, dtype=np.int64), np.empty((0, 3, 0)), 1.0, 0.0,
+                             slots, data, np.empty((0, 0)))
 
 
 @njit(cache=True)

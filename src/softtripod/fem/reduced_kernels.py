@@ -7,11 +7,12 @@ for the output) are reconstructed ("local nodes"), and only the sampled elements
 
 .. math:: \\tilde f(q, u, \\dot q) = \\sum_{e \\in S} w_e V_e^T f_e(x_e(q, u), v_e),
 
-with f_e the element's internal force plus its Rayleigh stiffness damping beta K_w v (exactly the
-terms of :func:`softtripod.fem.kernels.element_forces`, whose element maths these kernels call),
-V_e the basis rows of the element's free nodes (the clamp nodes' rows are zero) and w_e >= 0 the
-ECSW weights. Its tangent is the same weighted sum of V_e^T K_e V_e, K_e the element tangent of
-the law (:func:`softtripod.fem.kernels.element_tangents`' directional derivatives).
+with f_e the element's internal force plus its Rayleigh stiffness damping beta K_w v, V_e the basis
+rows of the element's free nodes (the clamp nodes' rows are zero) and w_e >= 0 the ECSW weights.
+Its tangent is the same weighted sum of V_e^T K_e V_e, K_e the element tangent of the law. Both
+are the full mesh's element loops (:func:`softtripod.fem.kernels.assemble_forces` and
+:func:`~softtripod.fem.kernels.assemble_tangents`) run on the sampled elements with their
+weights and the projected target: the element maths exist once.
 
 Local node kinds: -1 free (position xbar + V q), 0..2 clamp of that arm (position
 o_k + R(rest + u_k) d, R = I + sin K_k + (1 - cos) K_k^2 about the arm's servo axis).
@@ -24,8 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kernels import (_corot_dstress, _corot_stress, _deformation_gradient, _det3, _nh_dstress,
-                      _nh_stress, _polar, _polar_with_inverse, _warped_dstress)
+from . import kernels
 
 __all__: list[str] = []
 
@@ -81,58 +81,11 @@ def reduced_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, weights, kin
 
     ``rot`` (n_s, 3, 3) are the element rotations for the damping (those at the start of the
     step); ``rot_out`` (n_s, 3, 3) receives the polar rotation of every sampled element at x
-    (when it has n_s rows). ``tets`` index the local nodes.
+    (when it has n_s rows). ``tets`` index the local nodes. The element loop is the full mesh's
+    (:func:`softtripod.fem.kernels.assemble_forces`).
     """
-    F = np.empty((3, 3))
-    R = np.empty((3, 3))
-    S = np.empty((3, 3))
-    P = np.empty((3, 3))
-    dF = np.empty((3, 3))
-    dP = np.empty((3, 3))
-    tmp = np.empty((3, 3))
-    A = np.empty((3, 3))
-    f = np.empty(3)
-    r = out.size
-    energy = 0.0
-    inverted = 0
-    damp = beta != 0.0
-    store = rot_out.shape[0] == tets.shape[0]
-    for e in range(tets.shape[0]):
-        _deformation_gradient(x, tets, grads, e, F)
-        if law == 0:
-            psi = _corot_stress(F, R, S, P, mu[e], lam[e], tmp)
-        else:
-            psi = _nh_stress(F, S, P, mu[e], lam[e])
-        if not (_det3(F) > 0.0) or not np.isfinite(psi):
-            inverted += 1
-            continue
-        we = weights[e]
-        energy += we * vol[e] * psi
-        if store:
-            if law != 0:
-                _polar_with_inverse(F, S, R, tmp)
-            for a in range(3):
-                for b in range(3):
-                    rot_out[e, a, b] = R[a, b]
-        if damp:
-            _deformation_gradient(v, tets, grads, e, dF)
-            _warped_dstress(rot[e], dF, dP, mu[e], lam[e], A)
-            for a in range(3):
-                for b in range(3):
-                    P[a, b] += beta * dP[a, b]
-        wv = we * vol[e]
-        for i in range(4):
-            n = tets[e, i]
-            if kind[n] >= 0:
-                continue
-            g0 = grads[e, i, 0]
-            g1 = grads[e, i, 1]
-            g2 = grads[e, i, 2]
-            for a in range(3):
-                f[a] = wv * (P[a, 0] * g0 + P[a, 1] * g1 + P[a, 2] * g2)
-            for j in range(r):
-                out[j] += V[n, 0, j] * f[0] + V[n, 1, j] * f[1] + V[n, 2, j] * f[2]
-    return energy, inverted
+    return kernels.assemble_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, weights, kind,
+                                   V, False, out.reshape((1, out.size)), rot_out)
 
 
 @njit(cache=True)
@@ -141,126 +94,25 @@ def reduced_tangent(law, x, rot, tets, grads, vol, mu, lam, weights, kind, V, co
     """out (r, r) += sum_e w_e V_e^T (coef_k K_e(x) + coef_w K_w,e) V_e; returns the inverted count.
 
     K_e is the element tangent of the law at x, K_w,e = R K0 R^T the warped stiffness with the
-    rotations ``rot`` (used only when coef_w != 0).
+    rotations ``rot`` (used only when coef_w != 0); the element loop is the full mesh's
+    (:func:`softtripod.fem.kernels.assemble_tangents`).
     """
-    F = np.empty((3, 3))
-    R = np.empty((3, 3))
-    S = np.empty((3, 3))
-    P = np.empty((3, 3))
-    dF = np.zeros((3, 3))
-    dP = np.empty((3, 3))
-    dW = np.empty((3, 3))
-    tmp = np.empty((3, 3))
-    A = np.empty((3, 3))
-    Mm = np.empty((3, 3))
-    w = np.empty(3)
-    r = out.shape[0]
-    Ke = np.empty((12, 12))
-    KV = np.empty((12, r))
-    inverted = 0
-    for e in range(tets.shape[0]):
-        _deformation_gradient(x, tets, grads, e, F)
-        if law == 0:
-            psi = _corot_stress(F, R, S, P, mu[e], lam[e], tmp)
-        else:
-            psi = _nh_stress(F, R, P, mu[e], lam[e])
-        if not (_det3(F) > 0.0) or not np.isfinite(psi):
-            inverted += 1
-            continue
-        sv = weights[e] * vol[e]
-        for j in range(4):
-            for c in range(3):
-                col = 3 * j + c
-                if kind[tets[e, j]] >= 0:
-                    for row in range(12):
-                        Ke[row, col] = 0.0
-                    continue
-                for b in range(3):
-                    dF[c, b] = grads[e, j, b]
-                if law == 0:
-                    _corot_dstress(R, S, dF, dP, mu[e], lam[e], A, Mm, w)
-                else:
-                    _nh_dstress(F, R, dF, dP, mu[e], lam[e], A)
-                if coef_w != 0.0:
-                    _warped_dstress(rot[e], dF, dW, mu[e], lam[e], A)
-                    for a in range(3):
-                        for b in range(3):
-                            dP[a, b] = coef_k * dP[a, b] + coef_w * dW[a, b]
-                else:
-                    for a in range(3):
-                        for b in range(3):
-                            dP[a, b] = coef_k * dP[a, b]
-                for b in range(3):
-                    dF[c, b] = 0.0
-                for i in range(4):
-                    for a in range(3):
-                        Ke[3 * i + a, col] = sv * (dP[a, 0] * grads[e, i, 0]
-                                                   + dP[a, 1] * grads[e, i, 1]
-                                                   + dP[a, 2] * grads[e, i, 2])
-        # KV = K_e V_e (free columns only), then out += V_e^T KV (free rows only).
-        for row in range(12):
-            for j in range(r):
-                KV[row, j] = 0.0
-        for jn in range(4):
-            n = tets[e, jn]
-            if kind[n] >= 0:
-                continue
-            for c in range(3):
-                col = 3 * jn + c
-                for row in range(12):
-                    kv = Ke[row, col]
-                    if kv != 0.0:
-                        for j in range(r):
-                            KV[row, j] += kv * V[n, c, j]
-        for i in range(4):
-            n = tets[e, i]
-            if kind[n] >= 0:
-                continue
-            for a in range(3):
-                row = 3 * i + a
-                for j1 in range(r):
-                    vj = V[n, a, j1]
-                    if vj != 0.0:
-                        for j2 in range(r):
-                            out[j1, j2] += vj * KV[row, j2]
-    return inverted
+    return kernels.assemble_tangents(law, x, rot, tets, grads, vol, mu, lam, weights, 1.0, kind, V,
+                                     coef_k, coef_w, np.empty((0, 12, 12), dtype=np.int64),
+                                     np.empty(0), out)
 
 
 @njit(cache=True)
-def element_projected_forces(law, x, tets, grads, vol, mu, lam, free_index, V, out):
+def element_projected_forces(law, x, tets, grads, vol, mu, lam, kind, V, out):
     """out[e] = V_e^T f_int,e(x) for every element of a full mesh (ECSW training), (M, r).
 
-    ``free_index[node]`` is the row of the node in V (n_free, 3, r), -1 for clamp nodes.
-    Returns the inverted count.
+    ``kind[node]`` is -1 for a free node, >= 0 for a clamp node; ``V`` (N, 3, r) holds every
+    node's basis rows (zero for clamps). Returns the inverted count (those rows stay zero).
     """
-    F = np.empty((3, 3))
-    S = np.empty((3, 3))
-    P = np.empty((3, 3))
-    R = np.empty((3, 3))
-    tmp = np.empty((3, 3))
-    r = out.shape[1]
-    inverted = 0
-    for e in range(tets.shape[0]):
-        for j in range(r):
-            out[e, j] = 0.0
-        _deformation_gradient(x, tets, grads, e, F)
-        if law == 0:
-            psi = _corot_stress(F, R, S, P, mu[e], lam[e], tmp)
-        else:
-            psi = _nh_stress(F, S, P, mu[e], lam[e])
-        if not (_det3(F) > 0.0) or not np.isfinite(psi):
-            inverted += 1
-            continue
-        ve = vol[e]
-        for i in range(4):
-            n = free_index[tets[e, i]]
-            if n < 0:
-                continue
-            f0 = ve * (P[0, 0] * grads[e, i, 0] + P[0, 1] * grads[e, i, 1] + P[0, 2] * grads[e, i, 2])
-            f1 = ve * (P[1, 0] * grads[e, i, 0] + P[1, 1] * grads[e, i, 1] + P[1, 2] * grads[e, i, 2])
-            f2 = ve * (P[2, 0] * grads[e, i, 0] + P[2, 1] * grads[e, i, 1] + P[2, 2] * grads[e, i, 2])
-            for j in range(r):
-                out[e, j] += V[n, 0, j] * f0 + V[n, 1, j] * f1 + V[n, 2, j] * f2
+    out[:, :] = 0.0
+    _, inverted = kernels.assemble_forces(law, x, x, 0.0, np.empty((1, 3, 3)), tets, grads, vol,
+                                          mu, lam, np.empty(0), kind, V, True, out,
+                                          np.empty((1, 3, 3)))
     return inverted
 
 
@@ -432,26 +284,8 @@ def implicit_euler_step(law, q, qd, qdd, u_old, u_new, h, kind, base, V, offset,
     local_positions(q, u_new, kind, base, V, offset, origin, K, K2, rest, x_old)
     if beta != 0.0:
         # The damping of the next step uses the rotations at its start (as the FEM integrator).
-        sampled_rotations(x_old, tets, grads, rot)
+        kernels.element_rotations(x_old, tets, grads, rot)
     return 0, iterations, rebuilds
-
-
-@njit(cache=True)
-def sampled_rotations(x, tets, grads, rot):
-    """Polar rotations of the sampled elements at local positions x into rot; returns inverted."""
-    F = np.empty((3, 3))
-    R = np.empty((3, 3))
-    tmp = np.empty((3, 3))
-    inverted = 0
-    for e in range(tets.shape[0]):
-        _deformation_gradient(x, tets, grads, e, F)
-        if not (_det3(F) > 0.0) or not _polar(F, R, tmp):
-            inverted += 1
-            continue
-        for a in range(3):
-            for b in range(3):
-                rot[e, a, b] = R[a, b]
-    return inverted
 
 
 @njit(cache=True)

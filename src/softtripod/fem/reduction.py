@@ -456,6 +456,10 @@ class ReducedTripodModel:
         model = tripod.build_model()
         free_index = np.full(tripod.n_nodes, -1, dtype=np.int64)
         free_index[free] = np.arange(free.size)
+        # The element loop's projected target: every node's basis rows (zero for the clamps).
+        kind = np.where(free_index >= 0, -1, 0).astype(np.int64)
+        V_nodes = np.zeros((tripod.n_nodes, 3, r))
+        V_nodes[free] = V3
         pick = np.unique(np.linspace(0, positions.shape[0] - 1,
                                      min(settings.ecsw_snapshots, positions.shape[0])).astype(int))
         m = model.mesh.n_elements
@@ -469,8 +473,8 @@ class ReducedTripodModel:
             x[free] += (V @ q).reshape(-1, 3)
             x[tripod.fixed_nodes] = tripod.fixed_positions(angles[j])
             inverted = rk.element_projected_forces(model._law, x, model._tets, model._grads,
-                                                   model._vol, model._mu, model._lam, free_index,
-                                                   V3, block)
+                                                   model._vol, model._mu, model._lam, kind,
+                                                   V_nodes, block)
             if inverted:
                 # The basis cannot represent this snapshot (too few modes): it is left out.
                 skipped += 1
