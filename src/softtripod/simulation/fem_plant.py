@@ -25,7 +25,7 @@ import numpy as np
 
 from .._validation import as_vector, check_positive
 from ..config import from_dict
-from ..errors import ConfigError, SimulationDiverged
+from ..errors import ConfigError, ParameterError, SimulationDiverged
 from ..fem.tripod import Tripod
 from .disturbances import AddedMass, Push
 from .plant import Plant
@@ -97,13 +97,14 @@ class FemPlantConfig:
         for name in ("damping", "mass_damping"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"The '{name}' parameter of {owner} must be >= 0; got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be >= 0; "
+                                     f"got {value!r}")
         if not -1.0 < self.poisson < 0.5:
-            raise ValueError(f"The 'poisson' parameter of {owner} must be in (-1, 0.5); "
-                             f"got {self.poisson!r}")
+            raise ParameterError(f"The 'poisson' parameter of {owner} must be in (-1, 0.5); "
+                                 f"got {self.poisson!r}")
         if self.internal_dt_s > 0.05:
-            raise ValueError(f"The 'internal_dt_s' parameter of {owner} must be <= 0.05 s; "
-                             f"got {self.internal_dt_s!r}")
+            raise ParameterError(f"The 'internal_dt_s' parameter of {owner} must be <= 0.05 s; "
+                                 f"got {self.internal_dt_s!r}")
 
 
 def build_fem_plant(table: dict, disturbances=(), path: str = "plant") -> "FemTripodPlant":
@@ -130,7 +131,135 @@ def build_fem_plant(table: dict, disturbances=(), path: str = "plant") -> "FemTr
     return FemTripodPlant(config=config, disturbances=tuple(disturbances))
 
 
-class FemTripodPlant(Plant):
+class _SubsteppingPlant(Plant):
+    """What the FEM plant and the reduced plant share: internal steps, their halving, accessors.
+
+    ``step(u, dt)`` splits dt into internal steps of at most ``config.internal_dt_s`` (the arm
+    angles moving linearly from the previous command to ``u``) and calls the subclass's
+    ``_substep(t, h, u_from, u_to)``, which advances the state from t to t + h or raises
+    :class:`~softtripod.errors.SimulationDiverged` leaving the state at t. A failed internal
+    step is halved (up to 6 times); after a failure the plant keeps the reduced step (a divisor
+    of the configured one) for 20 steps, instead of failing first on every step of a fast sweep
+    (each change of step costs a refactorisation). ``_output()`` returns P at the end of a call;
+    subclasses call :meth:`_start` at the end of their reset.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.step_times_s: dict[str, float] = {}
+        self.substep_halvings = 0
+
+    def _start(self, u0: np.ndarray) -> None:
+        """Clock and step bookkeeping of a reset at angles u0 (rad); sets P from ``_output``."""
+        self._u = u0.copy()
+        self._u_prev = u0.copy()
+        self._time = 0.0
+        self._dt = self.config.internal_dt_s
+        self._last_h = None
+        self._divisor = 1
+        self._successes = 0
+        self.substep_halvings = 0
+        self._P = self._output()
+
+    def _substep(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _output(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def step(self, u, dt: float) -> np.ndarray:
+        """Advance by ``dt`` s (internal steps of at most ``internal_dt_s``) to arm angles ``u`` (rad).
+
+        Parameters
+        ----------
+        u : array_like, shape (3,)
+            Arm angles at the end of the step, rad; reached linearly from the previous command.
+        dt : float
+            Duration, s (> 0).
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            True P at the end of the step, mm.
+
+        Raises
+        ------
+        NotResetError
+            Called before :meth:`reset`.
+        SimulationDiverged
+            The internal step failed even when halved 6 times (inverted elements, no Newton
+            convergence); the plant must then be reset.
+        """
+        self._require_reset()
+        owner = f"{type(self).__name__}.step"
+        if not (isinstance(u, np.ndarray) and u.shape == (3,) and u.dtype == np.float64
+                and np.isfinite(u).all()):
+            u = as_vector(u, "u", owner, size=3)
+        if not (isinstance(dt, float) and 0.0 < dt < math.inf):
+            dt = check_positive(dt, "dt", owner)
+        n = max(1, math.ceil(dt / self.config.internal_dt_s - 1e-9)) * self._divisor
+        h = dt / n
+        # Steps computed from logged or accumulated times differ by rounding only; the solvers
+        # refactorise whenever the step changes, so such steps reuse the previous one exactly.
+        if self._last_h is not None and abs(h - self._last_h) <= 1e-9 * h:
+            h = self._last_h
+        self._last_h = h
+        t0 = self._time
+        u_start = self._u
+        u_from = u_start
+        for j in range(1, n + 1):
+            u_to = u_start + (u - u_start) * (j / n)
+            self._advance(t0 + (j - 1) * h, h, u_from, u_to, 0)
+            u_from = u_to
+        tic = _time.perf_counter()
+        self._u_prev = u_start
+        self._u = u.copy()
+        self._time = t0 + dt
+        self._dt = dt
+        self._P = self._output()
+        self.step_times_s["output"] += _time.perf_counter() - tic
+        return self._P.copy()
+
+    def _advance(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray,
+                 depth: int) -> None:
+        """One internal step from t to t + h, halved (up to 6 times) where it fails."""
+        try:
+            self._substep(t, h, u_from, u_to)
+        except SimulationDiverged:
+            if depth >= _MAX_HALVINGS:
+                raise
+            self.substep_halvings += 1
+            if depth == 0:
+                self._divisor = min(2 * self._divisor, 2 ** _MAX_HALVINGS)
+                self._successes = 0
+            u_mid = 0.5 * (u_from + u_to)
+            self._advance(t, 0.5 * h, u_from, u_mid, depth + 1)
+            self._advance(t + 0.5 * h, 0.5 * h, u_mid, u_to, depth + 1)
+        else:
+            self._successes += 1
+            if self._divisor > 1 and self._successes >= _REGROW_AFTER:
+                self._divisor //= 2
+                self._successes = 0
+
+    @property
+    def mesh(self):
+        """The tripod's :class:`~softtripod.fem.meshing.TripodMesh` (neutral-pose nodes, mm)."""
+        return self.tripod.mesh
+
+    @property
+    def position(self) -> np.ndarray:
+        """True P now, mm, shape (3,)."""
+        self._require_reset()
+        return self._P.copy()
+
+    @property
+    def angles(self) -> np.ndarray:
+        """The arm angles now, rad, shape (3,)."""
+        self._require_reset()
+        return self._u.copy()
+
+
+class FemTripodPlant(_SubsteppingPlant):
     """The FEM tripod plant: ``reset(u0)`` settles to static equilibrium, ``step(u, dt)`` advances.
 
     Parameters
@@ -151,11 +280,6 @@ class FemTripodPlant(Plant):
         self._tripod = tripod
         self._integ = None
         self._model = None
-        self._last_h = None
-        self._divisor = 1
-        self._successes = 0
-        self.step_times_s: dict[str, float] = {}
-        self.substep_halvings = 0
 
     # --- construction -------------------------------------------------------------------------
     def _check(self) -> None:
@@ -178,11 +302,6 @@ class FemTripodPlant(Plant):
                                   top_piece_young_kPa=c.top_piece_young_kPa,
                                   rayleigh_mass=c.mass_damping, rayleigh_stiffness=c.damping)
         return self._tripod
-
-    @property
-    def mesh(self):
-        """The tripod's :class:`~softtripod.fem.meshing.TripodMesh` (neutral-pose nodes, mm)."""
-        return self.tripod.mesh
 
     @property
     def model(self):
@@ -241,103 +360,30 @@ class FemTripodPlant(Plant):
             self._model = previous
             raise
         self._added = added
-        self._u = u0.copy()
-        self._time = 0.0
-        self._P = tripod.top_point(x)
+        self._pushes = [d for d in self.disturbances if isinstance(d, Push)]
         self.step_times_s = {"integrator": 0.0, "actuation": 0.0, "output": 0.0}
-        self.substep_halvings = 0
-        self._last_h = None
-        self._divisor = 1
-        self._successes = 0
+        self._start(u0)
         return self._P.copy()
 
-    def step(self, u, dt: float) -> np.ndarray:
-        """Advance by ``dt`` s (internal steps of at most ``internal_dt_s``) to arm angles ``u`` (rad).
-
-        Parameters
-        ----------
-        u : array_like, shape (3,)
-            Arm angles at the end of the step, rad; reached linearly from the previous command.
-        dt : float
-            Duration, s (> 0).
-
-        Returns
-        -------
-        ndarray, shape (3,)
-            True P at the end of the step, mm.
-
-        Raises
-        ------
-        NotResetError
-            Called before :meth:`reset`.
-        SimulationDiverged
-            The integrator failed even after halving the internal step 6 times (inverted
-            elements, no Newton convergence); the plant must then be reset.
-        """
-        self._require_reset()
-        u = as_vector(u, "u", "FemTripodPlant.step", size=3)
-        dt = check_positive(dt, "dt", "FemTripodPlant.step")
-        # After a failed internal step the plant keeps the reduced step (a divisor of the
-        # configured one) for _REGROW_AFTER steps, instead of failing first on every step of a
-        # fast sweep; each change of step costs a refactorisation.
-        n = max(1, math.ceil(dt / self.config.internal_dt_s - 1e-9)) * self._divisor
-        h = dt / n
-        # Steps computed from logged or accumulated times differ by rounding only; the integrator
-        # refactorises whenever its step changes, so such steps reuse the previous one exactly.
-        if self._last_h is not None and abs(h - self._last_h) <= 1e-9 * h:
-            h = self._last_h
-        self._last_h = h
-        pushes = [d for d in self.disturbances if isinstance(d, Push)]
-        t0 = self._time
-        u_prev = self._u
-        for j in range(1, n + 1):
-            u_next = self._u + (u - self._u) * (j / n)
-            self._advance(t0 + (j - 1) * h, h, u_prev, u_next, pushes, 0)
-            u_prev = u_next
-        tic = _time.perf_counter()
-        tripod = self.tripod
-        x = self._integ.x
-        if not np.isfinite(x).all():
-            raise SimulationDiverged("FemTripodPlant.step: non-finite node positions")
-        self._u = u.copy()
-        self._time = t0 + dt
-        self._P = tripod.top_point(x)
-        self.step_times_s["output"] += _time.perf_counter() - tic
-        return self._P.copy()
-
-    def _advance(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray, pushes,
-                 depth: int) -> None:
-        """One internal step from t to t + h; halved (up to 6 times) if the integrator fails.
-
-        A failed step leaves the integrator's state at its start, so the halves restart cleanly;
-        a step that is too large for Newton (a fast arm sweep) is thus subdivided only where needed.
-        """
+    def _substep(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray) -> None:
+        """One integrator step to t + h (a failed one leaves the integrator's state at t)."""
         times = self.step_times_s
         tic = _time.perf_counter()
         self._apply_masses(t + h)
         fixed = self.tripod.fixed_positions(u_to)
-        force = self.tripod.push_force(pushes, t + h) if pushes else None
+        force = self.tripod.push_force(self._pushes, t + h) if self._pushes else None
         tac = _time.perf_counter()
         times["actuation"] += tac - tic
         try:
             self._integ.step(h, fixed, force)
-        except SimulationDiverged:
+        finally:
             times["integrator"] += _time.perf_counter() - tac
-            if depth >= _MAX_HALVINGS:
-                raise
-            self.substep_halvings += 1
-            if depth == 0:
-                self._divisor = min(2 * self._divisor, 2 ** _MAX_HALVINGS)
-                self._successes = 0
-            u_mid = 0.5 * (u_from + u_to)
-            self._advance(t, 0.5 * h, u_from, u_mid, pushes, depth + 1)
-            self._advance(t + 0.5 * h, 0.5 * h, u_mid, u_to, pushes, depth + 1)
-        else:
-            times["integrator"] += _time.perf_counter() - tac
-            self._successes += 1
-            if self._divisor > 1 and self._successes >= _REGROW_AFTER:
-                self._divisor //= 2
-                self._successes = 0
+
+    def _output(self) -> np.ndarray:
+        x = self._integ.x
+        if not np.isfinite(x).all():
+            raise SimulationDiverged("FemTripodPlant.step: non-finite node positions")
+        return self.tripod.top_point(x)
 
     def _apply_masses(self, t: float) -> None:
         changed = False
@@ -354,18 +400,6 @@ class FemTripodPlant(Plant):
         """True positions of the three markers, shape (3, 3), mm; their centroid is P."""
         self._require_reset()
         return self.tripod.markers(self._integ.x)
-
-    @property
-    def position(self) -> np.ndarray:
-        """True P now, mm, shape (3,)."""
-        self._require_reset()
-        return self._P.copy()
-
-    @property
-    def angles(self) -> np.ndarray:
-        """The arm angles now, rad, shape (3,)."""
-        self._require_reset()
-        return self._u.copy()
 
     def snapshot(self) -> np.ndarray:
         """Copy of the node positions now, mm, shape (N, 3) (for rendering)."""

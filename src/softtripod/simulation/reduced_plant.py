@@ -34,7 +34,7 @@ from typing import Callable, Literal
 
 import numpy as np
 
-from .._validation import as_vector, check_positive
+from .._validation import as_vector
 from ..config import from_dict
 from ..errors import ConfigError, DataFileError, SimulationDiverged
 from ..fem import reduced_kernels as rk
@@ -42,7 +42,7 @@ from ..fem.reduction import REDUCTION_FORMAT, ReducedTripodModel, ReductionSetti
 from ..fem.tripod import Tripod, _fit_markers
 from ..model.angles import U_MAX_RAD, U_MIN_RAD
 from .disturbances import AddedMass, Push
-from .fem_plant import DEFAULT_INTERNAL_DT_S, FemPlantConfig, FemTripodPlant
+from .fem_plant import DEFAULT_INTERNAL_DT_S, FemPlantConfig, FemTripodPlant, _SubsteppingPlant
 from .plant import Plant
 
 __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "reduced_model",
@@ -50,7 +50,6 @@ __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "r
 
 #: Version of the training set (part of the cache keys).
 TRAINING_VERSION = 1
-_MAX_HALVINGS = 6
 _NEWTON_TOL_MM = 1e-4
 _MAX_ITERATIONS = 40
 #: Cost of rebuilding the reduced Jacobian in force evaluations (its tangent kernel costs about
@@ -408,7 +407,7 @@ def reduced_model(config: FemPlantConfig, settings: ReductionSettings | None = N
 
 
 # --- the plant ------------------------------------------------------------------------------------
-class ReducedTripodPlant(Plant):
+class ReducedTripodPlant(_SubsteppingPlant):
     """The reduced-order FEM tripod: ``reset(u0)`` settles at the reduced static pose, ``step`` advances.
 
     Parameters
@@ -434,8 +433,6 @@ class ReducedTripodPlant(Plant):
                 raise ConfigError(f"The 'disturbances' parameter of ReducedTripodPlant must hold "
                                   f"Push or AddedMass objects; got {type(d).__name__}")
         self._rom = model
-        self.step_times_s: dict[str, float] = {}
-        self.substep_halvings = 0
         self.newton_iterations = 0
         self.refactorizations = 0
 
@@ -454,11 +451,6 @@ class ReducedTripodPlant(Plant):
     def tripod(self) -> Tripod:
         """The full model's :class:`~softtripod.fem.tripod.Tripod`."""
         return self.reduced.tripod
-
-    @property
-    def mesh(self):
-        """The tripod's mesh."""
-        return self.tripod.mesh
 
     # --- perturbations ----------------------------------------------------------------------
     def _region(self, leg: int, position: float) -> tuple[np.ndarray, np.ndarray]:
@@ -514,16 +506,10 @@ class ReducedTripodPlant(Plant):
         self._x_old = rom.local_positions(q, u0)
         self._x_new = np.empty_like(self._x_old)
         self._v_loc = np.empty_like(self._x_old)
-        self._u = u0.copy()
-        self._u_prev = u0.copy()
-        self._h = self.config.internal_dt_s
-        self._time = 0.0
-        self._P = self._output()
-        self._divisor = 1
-        self.substep_halvings = 0
         self.newton_iterations = 0
         self.refactorizations = 0
         self.step_times_s = {"integrator": 0.0, "output": 0.0}
+        self._start(u0)
         return self._P.copy()
 
     def _output(self) -> np.ndarray:
@@ -534,48 +520,9 @@ class ReducedTripodPlant(Plant):
         self._markers = out
         return out.mean(axis=0)
 
-    def step(self, u, dt: float) -> np.ndarray:
-        """Advance by ``dt`` s (internal steps of at most ``internal_dt_s``) to arm angles ``u`` (rad).
-
-        Returns
-        -------
-        ndarray, shape (3,)
-            P at the end of the step, mm.
-
-        Raises
-        ------
-        NotResetError
-            Called before :meth:`reset`.
-        SimulationDiverged
-            Newton failed even with the internal step halved 6 times.
-        """
-        self._require_reset()
-        u = np.asarray(u, dtype=float)
-        if u.shape != (3,) or not np.isfinite(u).all():
-            u = as_vector(u, "u", "ReducedTripodPlant.step", size=3)
-        if not dt > 0.0:
-            check_positive(dt, "dt", "ReducedTripodPlant.step")
+    def _substep(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray) -> None:
+        """One reduced implicit Euler step to t + h (a failed one leaves the state at t)."""
         tic = _time.perf_counter()
-        n = max(1, math.ceil(dt / self.config.internal_dt_s - 1e-9)) * self._divisor
-        h = dt / n
-        t0 = self._time
-        u_from = self._u
-        for j in range(1, n + 1):
-            u_to = u_from + (u - self._u) / n
-            self._advance(t0 + (j - 1) * h, h, u_from, u_to, 0)
-            u_from = u_to
-        self._u_prev = self._u
-        self._u = u.copy()
-        self._time = t0 + dt
-        self._h = h
-        tac = _time.perf_counter()
-        self._P = self._output()
-        times = self.step_times_s
-        times["integrator"] += tac - tic
-        times["output"] += _time.perf_counter() - tac
-        return self._P.copy()
-
-    def _advance(self, t: float, h: float, u_from, u_to, depth: int) -> None:
         rom = self.reduced
         t1 = t + h
         if self.disturbances:
@@ -596,39 +543,26 @@ class ReducedTripodPlant(Plant):
             rom.offset, rom.origin, rom.K, rom.K2, rom.rest_angle, rom.s_tets, rom.s_grads,
             rom.s_vol, rom.s_mu, rom.s_lam, rom.weights, self._Mr, load,
             rom._model.rayleigh_mass, rom._model.rayleigh_stiffness, rot, self._jinv,
-            self._jinfo, _NEWTON_TOL_MM, _MAX_ITERATIONS, _REFACTOR_COST, self._x_old, self._x_new, self._v_loc)
+            self._jinfo, _NEWTON_TOL_MM, _MAX_ITERATIONS, _REFACTOR_COST, self._x_old,
+            self._x_new, self._v_loc)
         self.newton_iterations += iterations
         self.refactorizations += refactors
-        if status == 0 and np.isfinite(q).all():
+        converged = status == 0 and np.isfinite(q).all()
+        if converged:
             self._q, self._qd, self._qdd, self._rot = q, qd, qdd, rot
-            return
-        # The kernel leaves x_old at the end state only on success; restore the start.
-        self._x_old = rom.local_positions(self._q, u_from)
-        self._jinfo[0] = 0.0
-        if depth >= _MAX_HALVINGS:
+        else:
+            # The kernel leaves x_old at the end state only on success; restore the start.
+            self._x_old = rom.local_positions(self._q, u_from)
+            self._jinfo[0] = 0.0
+        self.step_times_s["integrator"] += _time.perf_counter() - tic
+        if not converged:
             raise SimulationDiverged(f"ReducedTripodPlant: Newton failed at t = {t1:.6g} s "
                                      f"({'inverted element' if status == 1 else 'no convergence'})")
-        self.substep_halvings += 1
-        u_mid = 0.5 * (u_from + u_to)
-        self._advance(t, 0.5 * h, u_from, u_mid, depth + 1)
-        self._advance(t + 0.5 * h, 0.5 * h, u_mid, u_to, depth + 1)
 
     def markers(self) -> np.ndarray:
         """Positions of the three markers, shape (3, 3), mm; their centroid is P."""
         self._require_reset()
         return self._markers.copy()
-
-    @property
-    def position(self) -> np.ndarray:
-        """P now, mm, shape (3,)."""
-        self._require_reset()
-        return self._P.copy()
-
-    @property
-    def angles(self) -> np.ndarray:
-        """The arm angles now, rad, shape (3,)."""
-        self._require_reset()
-        return self._u.copy()
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -649,7 +583,7 @@ class ReducedTripodPlant(Plant):
         v[rom.free_nodes] = rom.V @ self._qd
         tripod = self.tripod
         v[tripod.fixed_nodes] = (tripod.fixed_positions(self._u)
-                                 - tripod.fixed_positions(self._u_prev)) / self._h
+                                 - tripod.fixed_positions(self._u_prev)) / self._dt
         return v
 
     def energy(self) -> tuple[float, float]:
