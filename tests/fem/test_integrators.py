@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from softtripod.errors import NotResetError, ShapeError, SimulationDiverged
+from softtripod.errors import (NotResetError, ParameterError, ParameterTypeError, ShapeError,
+                              SimulationDiverged)
 from softtripod.fem.integrators import ImplicitEuler, Newmark, free_dofs, static_equilibrium
 from softtripod.fem.linearize import linearize
 from softtripod.fem.materials import Corotational, NeoHookean
@@ -46,9 +47,13 @@ def test_state_handling_and_validation(scheme):
         scheme(model, [0, 0])
     with pytest.raises(ShapeError, match="fixed_nodes"):
         scheme(model, [mesh.n_nodes])
-    with pytest.raises(ValueError, match="newton_matrix"):
+    with pytest.raises(ParameterError, match="newton_matrix"):
         scheme(model, fixed, newton_matrix="approximate")
-    with pytest.raises(TypeError, match="'model' parameter"):
+    with pytest.raises(ParameterError, match="linear_solver"):
+        scheme(model, fixed, linear_solver="cholmod")
+    with pytest.raises(ParameterError, match="'max_iterations' parameter"):
+        scheme(model, fixed, max_iterations=0)
+    with pytest.raises(ParameterTypeError, match="'model' parameter"):
         scheme(mesh, fixed)
 
 

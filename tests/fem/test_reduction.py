@@ -68,6 +68,53 @@ def test_unsampled_reduction_equals_the_projected_full_force(trained):
     np.testing.assert_allclose(K, 0.5 * (fd + fd.T), rtol=0, atol=1e-6 * np.abs(K).max())
 
 
+def test_training_rows_add_up_to_the_projected_full_force(trained):
+    """The ECSW training matrix: one row V_e^T f_e per element, summing to V^T f_int."""
+    from softtripod.fem import reduced_kernels as rk
+
+    tripod, rom, _ = trained
+    model = tripod.build_model()
+    u = np.radians([12.0, 3.0, -4.0])
+    x = rom.full_positions(rom.static_pose(u), u)
+    kind = np.where(rom._free_index >= 0, -1, 0)
+    V_nodes = np.zeros((tripod.n_nodes, 3, rom.r))
+    V_nodes[rom.free_nodes] = rom.V
+    rows = np.full((tripod.mesh.n_tets, rom.r), np.nan)
+    assert rk.element_projected_forces(model._law, x, model._tets, model._grads, model._vol,
+                                       model._mu, model._lam, kind, V_nodes, rows) == 0
+    expected = rom.V.reshape(-1, rom.r).T @ model.internal_force(x)[rom.free_nodes].reshape(-1)
+    np.testing.assert_allclose(rows.sum(axis=0), expected, rtol=1e-9,
+                               atol=1e-9 * np.abs(expected).max())
+    clamped = (kind[model._tets] >= 0).all(axis=1)
+    assert clamped.any() and np.all(rows[clamped] == 0.0)
+
+
+def test_both_plants_halve_a_step_too_large_for_newton(trained):
+    """0 -> 60 deg in one 10 ms step: the shared stepping halves the internal step and recovers."""
+    tripod, rom, _ = trained
+    u = np.radians([60.0, 0.0, 30.0])
+    for plant in (FemTripodPlant(FemPlantConfig(), tripod=tripod),
+                  ReducedTripodPlant(ReducedPlantConfig(), model=rom)):
+        P0 = plant.reset(np.zeros(3))
+        P = plant.step(u, 0.01)
+        assert plant.substep_halvings > 0, type(plant).__name__
+        assert np.isfinite(P).all() and P[1] > P0[1] + 5.0    # arms up: P up
+        np.testing.assert_array_equal(plant.angles, u)
+        assert plant.time == pytest.approx(0.01)
+        np.testing.assert_allclose(plant.markers().mean(axis=0), plant.position, atol=1e-9)
+
+
+def test_reduced_clamp_velocities_are_the_mean_over_the_last_step(trained):
+    tripod, rom, _ = trained
+    plant = ReducedTripodPlant(ReducedPlantConfig(), model=rom)
+    plant.reset(np.zeros(3))
+    u = np.radians([5.0, 0.0, -3.0])
+    plant.step(u, 0.02)  # two internal steps of 10 ms
+    expected = (tripod.fixed_positions(u) - tripod.fixed_positions(np.zeros(3))) / 0.02
+    np.testing.assert_allclose(plant.velocities()[tripod.fixed_nodes], expected, rtol=1e-12,
+                               atol=1e-9)
+
+
 def test_static_poses_at_the_training_points_within_one_percent_of_the_range(trained):
     tripod, rom, xs = trained
     P_full = np.array([tripod.top_point(x) for x in xs[:len(POSES)]])

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from softtripod.control import build_controller
-from softtripod.errors import ConfigError, NotResetError, ShapeError
+from softtripod.errors import ConfigError, NotResetError, ParameterError, ShapeError
 from softtripod.fem.condensation import condense
 from softtripod.simulation.disturbances import AddedMass, Push
 from softtripod.simulation.fem_plant import FemPlantConfig, FemTripodPlant, build_fem_plant
@@ -121,6 +121,13 @@ def test_build_from_a_scenario_table():
         build_fem_plant({"internal_dt_s": -0.01}, (), path="scenario.plant")
     with pytest.raises(ConfigError, match="'poisson' parameter of FemPlantConfig"):
         build_fem_plant({"poisson": 0.5}, ())
+
+
+@pytest.mark.parametrize("bad, name", [({"poisson": 0.5}, "poisson"), ({"damping": -0.1}, "damping"),
+                                       ({"internal_dt_s": 0.1}, "internal_dt_s")])
+def test_config_checks_raise_the_package_s_parameter_error(bad, name):
+    with pytest.raises(ParameterError, match=f"'{name}' parameter of FemPlantConfig"):
+        FemPlantConfig(**bad)
 
 
 def test_newmark_integrator_runs_and_agrees_at_rest():
