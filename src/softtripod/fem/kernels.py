@@ -14,6 +14,13 @@ makes the tangent the exact derivative of the force. The warped stiffness R K0 R
 stiffness, R the element rotation) is the always positive semi-definite approximation that SOFA
 uses; here it serves for Rayleigh damping and as the Newton matrix of the time integrators.
 
+The element maths (stress of the law, stiffness damping, nodal forces, tangent) is written once,
+in the element loops :func:`assemble_forces` and :func:`assemble_tangents`; the full mesh's
+kernels and the reduced model's (:mod:`softtripod.fem.reduced_kernels`: sampled elements, ECSW
+weights, forces projected on the basis) are their targets. The law is dispatched inside each loop
+rather than in a helper called per element: such a call costs about as much as the Neo-Hookean
+stress itself.
+
 Kernels return the number of inverted elements (det F <= 0), so callers can refuse the state.
 """
 

@@ -16,6 +16,7 @@ Units: mm, kg, s, rad; forces mN; moduli kPa.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import math
 import time as _time
@@ -161,11 +162,19 @@ class _SubsteppingPlant(Plant):
         self.substep_halvings = 0
         self._P = self._output()
 
-    def _substep(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray) -> None:
-        raise NotImplementedError
+    def _check_disturbances(self) -> None:
+        for d in self.disturbances:
+            if not isinstance(d, (Push, AddedMass)):
+                raise ConfigError(f"The 'disturbances' parameter of {type(self).__name__} must "
+                                  f"hold Push or AddedMass objects; got {type(d).__name__}")
 
+    @abc.abstractmethod
+    def _substep(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray) -> None:
+        """Advance from t to t + h s, the clamps at angles u_to (rad) at the end."""
+
+    @abc.abstractmethod
     def _output(self) -> np.ndarray:
-        raise NotImplementedError
+        """P (mm, shape (3,)) of the current state."""
 
     def step(self, u, dt: float) -> np.ndarray:
         """Advance by ``dt`` s (internal steps of at most ``internal_dt_s``) to arm angles ``u`` (rad).
@@ -286,10 +295,7 @@ class FemTripodPlant(_SubsteppingPlant):
         if not isinstance(self.config, FemPlantConfig):
             raise ConfigError(f"The 'config' parameter of FemTripodPlant must be a FemPlantConfig; "
                               f"got {type(self.config).__name__}")
-        for d in self.disturbances:
-            if not isinstance(d, (Push, AddedMass)):
-                raise ConfigError(f"The 'disturbances' parameter of FemTripodPlant must hold Push "
-                                  f"or AddedMass objects; got {type(d).__name__}")
+        self._check_disturbances()
 
     @property
     def tripod(self) -> Tripod:

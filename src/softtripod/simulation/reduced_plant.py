@@ -428,10 +428,7 @@ class ReducedTripodPlant(_SubsteppingPlant):
             raise ConfigError(f"The 'config' parameter of ReducedTripodPlant must be a "
                               f"ReducedPlantConfig; got {type(self.config).__name__}")
         self.disturbances = tuple(disturbances)
-        for d in self.disturbances:
-            if not isinstance(d, (Push, AddedMass)):
-                raise ConfigError(f"The 'disturbances' parameter of ReducedTripodPlant must hold "
-                                  f"Push or AddedMass objects; got {type(d).__name__}")
+        self._check_disturbances()
         self._rom = model
         self.newton_iterations = 0
         self.refactorizations = 0
