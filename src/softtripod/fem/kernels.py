@@ -75,11 +75,6 @@ def _deformation_gradient(x, tets, grads, e, F):
 
 
 @njit(cache=True)
-def _velocity_gradient(v, tets, grads, e, dF):
-    _deformation_gradient(v, tets, grads, e, dF)
-
-
-@njit(cache=True)
 def _polar(F, R, tmp):
     """Rotation R of F = R S by Newton's iteration R <- (R + R^{-T}) / 2.
 
@@ -334,7 +329,7 @@ def assemble_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, weights, ki
                 for b in range(3):
                     rot_out[e, a, b] = R[a, b]
         if damp:
-            _velocity_gradient(v, tets, grads, e, dF)
+            _deformation_gradient(v, tets, grads, e, dF)  # dF = grad v
             _warped_dstress(rot[e], dF, dP, mu[e], lam[e], A)
             for a in range(3):
                 for b in range(3):
@@ -588,7 +583,7 @@ def element_stiffness_action(law, x, v, tets, grads, vol, mu, lam, out):
         if not (_det3(F) > 0.0) or not np.isfinite(psi):
             inverted += 1
             continue
-        _velocity_gradient(v, tets, grads, e, dF)
+        _deformation_gradient(v, tets, grads, e, dF)  # dF = grad v
         if law == 0:
             _corot_dstress(R, S, dF, dP, mu[e], lam[e], A, Mm, w)
         else:
