@@ -18,7 +18,7 @@ import secrets
 from pathlib import Path
 from typing import IO, Iterator
 
-from .errors import OutputError
+from .errors import OutputError, ParameterError
 
 __all__ = ["read_failure", "read_text", "atomic_path", "atomic_write", "check_output_file",
            "check_output_dir", "temporary_name"]
@@ -139,7 +139,7 @@ def atomic_write(path: str | Path, mode: str = "w", newline: str | None = None) 
         As :func:`atomic_path`.
     """
     if mode not in ("w", "wb"):
-        raise ValueError(f"The 'mode' parameter of atomic_write must be 'w' or 'wb'; got {mode!r}")
+        raise ParameterError(f"The 'mode' parameter of atomic_write must be 'w' or 'wb'; got {mode!r}")
     with atomic_path(path) as tmp:
         # "x": never write through a name that appeared meanwhile (e.g. a symlink planted there)
         kwargs = {} if mode == "wb" else {"encoding": "utf-8", "newline": newline}

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import NonFiniteError, ShapeError
+from .errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = ["as_array", "as_vector", "as_matrix", "check_positive", "check_nonnegative",
            "check_in_range"]
@@ -52,7 +52,7 @@ def _real(value: Any, name: str, owner: str) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"The '{name}' parameter of {owner} must be a number; got {value!r}") from exc
+        raise ParameterError(f"The '{name}' parameter of {owner} must be a number; got {value!r}") from exc
     if not math.isfinite(x):
         raise NonFiniteError(f"The '{name}' parameter of {owner} must be finite; got {value!r}")
     return x
@@ -62,7 +62,7 @@ def check_positive(value: Any, name: str, owner: str) -> float:
     """A finite float > 0."""
     x = _real(value, name, owner)
     if x <= 0:
-        raise ValueError(f"The '{name}' parameter of {owner} must be > 0; got {value!r}")
+        raise ParameterError(f"The '{name}' parameter of {owner} must be > 0; got {value!r}")
     return x
 
 
@@ -70,7 +70,7 @@ def check_nonnegative(value: Any, name: str, owner: str) -> float:
     """A finite float >= 0."""
     x = _real(value, name, owner)
     if x < 0:
-        raise ValueError(f"The '{name}' parameter of {owner} must be >= 0; got {value!r}")
+        raise ParameterError(f"The '{name}' parameter of {owner} must be >= 0; got {value!r}")
     return x
 
 
@@ -81,6 +81,6 @@ def check_in_range(value: Any, name: str, owner: str, low: float, high: float,
     inside = low <= x <= high if closed else low < x < high
     if not inside:
         brackets = "[]" if closed else "()"
-        raise ValueError(f"The '{name}' parameter of {owner} must be in "
-                         f"{brackets[0]}{low}, {high}{brackets[1]}; got {value!r}")
+        raise ParameterError(f"The '{name}' parameter of {owner} must be in "
+                             f"{brackets[0]}{low}, {high}{brackets[1]}; got {value!r}")
     return x

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import from_dict, load_toml
-from ..errors import ConfigError
+from ..errors import ConfigError, ParameterError
 
 __all__ = ["EXPERIMENTS", "CONTROLLERS", "METRICS", "IdentificationSpec", "PIDTuningSpec", "ModeSpec",
            "ExperimentSpec", "Manifest", "load_manifest", "DEFAULT_MANIFEST"]
@@ -67,12 +67,12 @@ class IdentificationSpec:
 
         for name in (self.excitation, *self.compare_excitations):
             if name not in EXCITATIONS:
-                raise ValueError(f"'excitation' must be one of {', '.join(EXCITATIONS)}; got {name!r}")
+                raise ParameterError(f"'excitation' must be one of {', '.join(EXCITATIONS)}; got {name!r}")
         if self.method not in DERIVATIVE_METHODS:
-            raise ValueError(f"'method' must be one of {', '.join(DERIVATIVE_METHODS)}; got {self.method!r}")
+            raise ParameterError(f"'method' must be one of {', '.join(DERIVATIVE_METHODS)}; got {self.method!r}")
         if self.controller_model not in ("identified", "paper", "fem-condensed"):
-            raise ValueError("'controller_model' must be one of 'identified', 'paper', 'fem-condensed'; "
-                             f"got {self.controller_model!r}")
+            raise ParameterError("'controller_model' must be one of 'identified', 'paper', 'fem-condensed'; "
+                                 f"got {self.controller_model!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,11 +95,11 @@ class PIDTuningSpec:
 
     def __post_init__(self):
         if self.experiment not in EXPERIMENTS:
-            raise ValueError(f"'experiment' must be one of {', '.join(EXPERIMENTS)}; got {self.experiment!r}")
+            raise ParameterError(f"'experiment' must be one of {', '.join(EXPERIMENTS)}; got {self.experiment!r}")
         if not self.initial_settling_time_s > 0:
-            raise ValueError(f"'initial_settling_time_s' must be > 0; got {self.initial_settling_time_s!r}")
+            raise ParameterError(f"'initial_settling_time_s' must be > 0; got {self.initial_settling_time_s!r}")
         if self.max_evaluations < 4:
-            raise ValueError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
+            raise ParameterError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,18 +129,18 @@ class ModeSpec:
     def __post_init__(self):
         for key in (*self.durations_s, *self.controllers):
             if key not in EXPERIMENTS:
-                raise ValueError(f"unknown experiment {key!r} (allowed: {', '.join(EXPERIMENTS)})")
+                raise ParameterError(f"unknown experiment {key!r} (allowed: {', '.join(EXPERIMENTS)})")
         for key, value in self.durations_s.items():
             if not value > 0:
-                raise ValueError(f"'durations_s.{key}' must be > 0; got {value!r}")
+                raise ParameterError(f"'durations_s.{key}' must be > 0; got {value!r}")
         for key, names in self.controllers.items():
             bad = [n for n in names if n not in CONTROLLERS]
             if bad:
-                raise ValueError(f"'controllers.{key}' names unknown controller {bad[0]!r}")
+                raise ParameterError(f"'controllers.{key}' names unknown controller {bad[0]!r}")
         if self.excitation_duration_s is not None and not self.excitation_duration_s > 0:
-            raise ValueError(f"'excitation_duration_s' must be > 0; got {self.excitation_duration_s!r}")
+            raise ParameterError(f"'excitation_duration_s' must be > 0; got {self.excitation_duration_s!r}")
         if self.max_evaluations is not None and self.max_evaluations < 4:
-            raise ValueError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
+            raise ParameterError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,10 +164,10 @@ class ExperimentSpec:
     def __post_init__(self):
         bad = [n for n in self.controllers if n not in CONTROLLERS]
         if bad:
-            raise ValueError(f"'controllers' names unknown controller {bad[0]!r} "
-                             f"(allowed: {', '.join(CONTROLLERS)})")
+            raise ParameterError(f"'controllers' names unknown controller {bad[0]!r} "
+                                 f"(allowed: {', '.join(CONTROLLERS)})")
         if not self.controllers:
-            raise ValueError("'controllers' must name at least one controller")
+            raise ParameterError("'controllers' must name at least one controller")
 
 
 @dataclasses.dataclass
@@ -202,23 +202,23 @@ class Manifest:
     def __post_init__(self):
         unknown = sorted(set(self.experiments) - set(EXPERIMENTS))
         if unknown:
-            raise ValueError(f"unknown experiment {unknown[0]!r} (allowed: {', '.join(EXPERIMENTS)})")
+            raise ParameterError(f"unknown experiment {unknown[0]!r} (allowed: {', '.join(EXPERIMENTS)})")
         missing = [e for e in EXPERIMENTS if e not in self.experiments]
         if missing:
-            raise ValueError(f"missing experiment {missing[0]!r}")
+            raise ParameterError(f"missing experiment {missing[0]!r}")
         names = set(self.controllers)
         for exp, spec in self.experiments.items():
             for name in spec.controllers:
                 if name not in names:
-                    raise ValueError(f"experiments.{exp} uses controller {name!r}, which has no "
-                                     f"[controllers.{name}] table")
+                    raise ParameterError(f"experiments.{exp} uses controller {name!r}, which has no "
+                                         f"[controllers.{name}] table")
         for name, table in self.controllers.items():
             if name not in CONTROLLERS:
-                raise ValueError(f"unknown controller {name!r} (allowed: {', '.join(CONTROLLERS)})")
+                raise ParameterError(f"unknown controller {name!r} (allowed: {', '.join(CONTROLLERS)})")
             if not isinstance(table, dict) or "kind" not in table:
-                raise ValueError(f"[controllers.{name}] needs a 'kind'")
+                raise ParameterError(f"[controllers.{name}] needs a 'kind'")
         if "pid" in names and self.controllers["pid"].get("kind") != "pid":
-            raise ValueError("[controllers.pid] must have kind = \"pid\" (its gains are tuned)")
+            raise ParameterError("[controllers.pid] must have kind = \"pid\" (its gains are tuned)")
 
     def path(self, relative: str) -> Path:
         """A file named in the manifest, resolved from the manifest's directory."""

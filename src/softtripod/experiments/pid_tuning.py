@@ -22,7 +22,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import SimulationDiverged, UnstableGainsError
+from ..errors import ParameterError, SimulationDiverged, UnstableGainsError
 from ..simulation.metrics import error_norm
 
 __all__ = ["itae", "PIDTuning", "tune_pid", "UNSTABLE_COST"]
@@ -109,16 +109,16 @@ def tune_pid(cost: Callable[[dict], float], initial_gains: dict, max_evaluations
 
     owner = "tune_pid"
     if not isinstance(max_evaluations, int) or max_evaluations < 4:
-        raise ValueError(f"The 'max_evaluations' parameter of {owner} must be an integer >= 4; "
-                         f"got {max_evaluations!r}")
+        raise ParameterError(f"The 'max_evaluations' parameter of {owner} must be an integer >= 4; "
+                             f"got {max_evaluations!r}")
     try:
         start = np.array([float(np.mean(initial_gains[k])) for k in ("Kp", "Ki", "Kd")])
     except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"The 'initial_gains' parameter of {owner} must hold Kp, Ki and Kd > 0; "
-                         f"got {initial_gains!r}") from exc
+        raise ParameterError(f"The 'initial_gains' parameter of {owner} must hold Kp, Ki and Kd > 0; "
+                             f"got {initial_gains!r}") from exc
     if not (np.all(np.isfinite(start)) and np.all(start > 0)):
-        raise ValueError(f"The 'initial_gains' parameter of {owner} must hold Kp, Ki and Kd > 0; "
-                         f"got {initial_gains!r}")
+        raise ParameterError(f"The 'initial_gains' parameter of {owner} must hold Kp, Ki and Kd > 0; "
+                             f"got {initial_gains!r}")
     x0 = np.log(start)
     history: list = []
     cache: dict = {}

@@ -31,7 +31,7 @@ from typing import Any, Callable, Literal
 import numpy as np
 
 from ..config import from_dict, load_toml
-from ..errors import ConfigError, SofttripodError
+from ..errors import ConfigError, ParameterError, SofttripodError
 from ..model.nominal import NominalModel
 from ..simulation.disturbances import AddedMass, Push
 from ..simulation.mocap import MotionCaptureConfig
@@ -73,8 +73,8 @@ class ModelConfig:
     def __post_init__(self):
         given = [k for k in _SYNTHETIC_KEYS if getattr(self, k) is not None]
         if given and self.source != "synthetic":
-            raise ValueError(f"'{given[0]}' applies only to source = \"synthetic\"; got source = "
-                             f"{self.source!r}")
+            raise ParameterError(f"'{given[0]}' applies only to source = \"synthetic\"; got source = "
+                                 f"{self.source!r}")
 
     def build(self, base_dir: Path | None, path: str = "model") -> NominalModel:
         """The NominalModel (a missing or malformed file raises ConfigError naming ``path``)."""
@@ -122,7 +122,7 @@ class NominalPlantConfig:
     def __post_init__(self):
         for name in ("internal_dt_s", "effective_mass_kg"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"'{name}' must be > 0; got {getattr(self, name)!r}")
+                raise ParameterError(f"'{name}' must be > 0; got {getattr(self, name)!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,11 +185,11 @@ class ReferenceConfig:
                      "frequency_rad_s", "phase_rad", "start_s"):
             value = getattr(self, name)
             if value is not None and value != defaults.get(name) and name not in uses[self.kind]:
-                raise ValueError(f"'{name}' does not apply to kind = {self.kind!r}")
+                raise ParameterError(f"'{name}' does not apply to kind = {self.kind!r}")
         if self.kind == "constant" and self.point_mm is None:
-            raise ValueError("kind = \"constant\" needs 'point_mm'")
+            raise ParameterError("kind = \"constant\" needs 'point_mm'")
         if self.kind == "step" and not self.steps:
-            raise ValueError("kind = \"step\" needs at least one [[reference.steps]]")
+            raise ParameterError("kind = \"step\" needs at least one [[reference.steps]]")
         self.build(np.zeros(3))  # checks times and smoothing now
 
     def build(self, P0) -> Reference:
@@ -245,15 +245,15 @@ class RunConfig:
 
     def __post_init__(self):
         if not self.duration_s > 0:
-            raise ValueError(f"'duration_s' must be > 0; got {self.duration_s!r}")
+            raise ParameterError(f"'duration_s' must be > 0; got {self.duration_s!r}")
         for name in ("control_rate_hz", "dt_s"):
             value = getattr(self, name)
             if value is not None and not value > 0:
-                raise ValueError(f"'{name}' must be > 0; got {value!r}")
+                raise ParameterError(f"'{name}' must be > 0; got {value!r}")
         if self.seed < 0:
-            raise ValueError(f"'seed' must be >= 0; got {self.seed!r}")
+            raise ParameterError(f"'seed' must be >= 0; got {self.seed!r}")
         if self.u_feedback not in U_FEEDBACK_MODES:
-            raise ValueError(f"'u_feedback' must be one of {U_FEEDBACK_MODES}; got {self.u_feedback!r}")
+            raise ParameterError(f"'u_feedback' must be one of {U_FEEDBACK_MODES}; got {self.u_feedback!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -276,10 +276,10 @@ class MetricsConfig:
 
     def __post_init__(self):
         if not self.band_mm > 0:
-            raise ValueError(f"'band_mm' must be > 0; got {self.band_mm!r}")
+            raise ParameterError(f"'band_mm' must be > 0; got {self.band_mm!r}")
         for name in ("transient_s", "steady_window_s"):
             if getattr(self, name) < 0:
-                raise ValueError(f"'{name}' must be >= 0; got {getattr(self, name)!r}")
+                raise ParameterError(f"'{name}' must be >= 0; got {getattr(self, name)!r}")
 
 
 @dataclasses.dataclass

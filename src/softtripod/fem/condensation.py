@@ -43,7 +43,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from .._validation import as_vector
-from ..errors import SimulationDiverged
+from ..errors import ParameterTypeError, SimulationDiverged
 from ..model.nominal import NominalModel
 from .tripod import Tripod
 __all__ = ["Condensation", "condense", "condense_details", "DEFAULT_OPERATING_POINT_RAD"]
@@ -100,8 +100,8 @@ def _tripod_of(plant_or_tripod):
     tripod = getattr(plant_or_tripod, "tripod", None)
     if isinstance(tripod, Tripod):
         return tripod
-    raise TypeError("The 'plant_or_tripod' parameter of condense must be a Tripod or a "
-                    f"FemTripodPlant; got {type(plant_or_tripod).__name__}")
+    raise ParameterTypeError("The 'plant_or_tripod' parameter of condense must be a Tripod or a "
+                             f"FemTripodPlant; got {type(plant_or_tripod).__name__}")
 
 
 def condense_details(plant_or_tripod, u0=None) -> Condensation:

@@ -44,7 +44,7 @@ import math
 import numpy as np
 
 from .._validation import as_array, as_vector
-from ..errors import ShapeError
+from ..errors import ParameterError, ShapeError
 from ..model.angles import u_from_servo_deg
 
 __all__ = ["SERVO_BODY_BOXES_MM", "SERVO_ARM_BOXES_MM", "CLAMP_JAWS_BOX_MM", "BASE_TOP_Y_MM",
@@ -115,7 +115,7 @@ def servo_frame(geometry, arm: int, angle_sofa_rad: float | None = None
     """
     from .geometry import rotation_about_axis
     if arm not in (0, 1, 2):
-        raise ValueError(f"The 'arm' parameter of servo_frame must be 0, 1 or 2; got {arm!r}")
+        raise ParameterError(f"The 'arm' parameter of servo_frame must be 0, 1 or 2; got {arm!r}")
     x = geometry.tangential(arm)
     axes = np.column_stack([x, [0.0, 1.0, 0.0], -geometry.radial(arm)])
     if angle_sofa_rad is not None:
@@ -348,8 +348,8 @@ def contact_free_range(solver, margin_mm: float = CONTACT_MARGIN_MM, range_rad=N
     surface = SiliconeSurface(tripod)
     lo, hi = (U_MIN_RAD, U_MAX_RAD) if range_rad is None else (float(v) for v in range_rad)
     if not lo < 0.0 < hi:
-        raise ValueError(f"The 'range_rad' parameter of contact_free_range must contain 0; "
-                         f"got {range_rad!r}")
+        raise ParameterError(f"The 'range_rad' parameter of contact_free_range must contain 0; "
+                             f"got {range_rad!r}")
 
     def pose(u):
         # from the rest pose along the straight line (Tripod.static_pose), not from the nearest

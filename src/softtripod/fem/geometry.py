@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from .._validation import check_nonnegative, check_positive
+from ..errors import ParameterError
 from ..model.angles import SERVO_INSET_MM, SOFA_REST_RAD
 from ..model.frame import MOTOR_AZIMUTHS_RAD
 
@@ -99,26 +100,26 @@ class TripodGeometry:
         check_nonnegative(self.marker_height_mm, "marker_height_mm", owner)
         check_nonnegative(self.servo_inset_mm, "servo_inset_mm", owner)
         if not self.servo_inset_mm < self.servo_radius_mm:
-            raise ValueError(f"The 'servo_inset_mm' parameter of {owner} must be < servo_radius_mm "
-                             f"({self.servo_radius_mm!r}); got {self.servo_inset_mm!r}")
+            raise ParameterError(f"The 'servo_inset_mm' parameter of {owner} must be < servo_radius_mm "
+                                 f"({self.servo_radius_mm!r}); got {self.servo_inset_mm!r}")
         if not (math.isfinite(self.rest_angle_rad) and abs(self.rest_angle_rad) < math.pi):
-            raise ValueError(f"The 'rest_angle_rad' parameter of {owner} must be finite, in "
-                             f"(-pi, pi); got {self.rest_angle_rad!r}")
+            raise ParameterError(f"The 'rest_angle_rad' parameter of {owner} must be finite, in "
+                                 f"(-pi, pi); got {self.rest_angle_rad!r}")
         if len(self.clamp_size_mm) != 3:
-            raise ValueError(f"The 'clamp_size_mm' parameter of {owner} must have 3 entries; "
-                             f"got {self.clamp_size_mm!r}")
+            raise ParameterError(f"The 'clamp_size_mm' parameter of {owner} must have 3 entries; "
+                                 f"got {self.clamp_size_mm!r}")
         for i, s in enumerate(self.clamp_size_mm):
             check_positive(s, f"clamp_size_mm[{i}]", owner)
         if not self.hole_radius_mm < self.top_piece_radius_mm < self.hub_radius_mm:
-            raise ValueError(f"The 'top_piece_radius_mm' parameter of {owner} must lie between "
-                             f"hole_radius_mm and hub_radius_mm; got {self.top_piece_radius_mm!r}")
+            raise ParameterError(f"The 'top_piece_radius_mm' parameter of {owner} must lie between "
+                                 f"hole_radius_mm and hub_radius_mm; got {self.top_piece_radius_mm!r}")
         if not self.hub_radius_mm < self.clamp_inner_radius_mm < self.arm_tip_radius_mm:
-            raise ValueError(f"The clamp box of {owner} must cut the arm tip (clamp inner radius "
-                             f"{self.clamp_inner_radius_mm:.3g} mm must lie between the hub radius "
-                             f"and arm_tip_radius_mm {self.arm_tip_radius_mm!r})")
+            raise ParameterError(f"The clamp box of {owner} must cut the arm tip (clamp inner radius "
+                                 f"{self.clamp_inner_radius_mm:.3g} mm must lie between the hub radius "
+                                 f"and arm_tip_radius_mm {self.arm_tip_radius_mm!r})")
         if self.arm_width_mm >= 2.0 * self.arm_tip_radius_mm:
-            raise ValueError(f"The 'arm_width_mm' parameter of {owner} must be < "
-                             f"2 arm_tip_radius_mm; got {self.arm_width_mm!r}")
+            raise ParameterError(f"The 'arm_width_mm' parameter of {owner} must be < "
+                                 f"2 arm_tip_radius_mm; got {self.arm_width_mm!r}")
 
     # --- derived quantities -------------------------------------------------------------------
     @property

@@ -44,7 +44,8 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from .._validation import as_array, check_positive
-from ..errors import NotResetError, ShapeError, SimulationDiverged
+from ..errors import (NotResetError, ParameterError, ParameterTypeError, ShapeError,
+                      SimulationDiverged)
 from . import kernels
 from .linsolve import BandedCholesky, NotPositiveDefinite, SparseLU
 from .materials import LAW_COROTATIONAL
@@ -136,27 +137,27 @@ class _ImplicitScheme(abc.ABC):
                  refactor_cost_ratio: float = 4.0) -> None:
         owner = type(self).__name__
         if not isinstance(model, FemModel):
-            raise TypeError(f"The 'model' parameter of {owner} must be a FemModel; "
-                            f"got {type(model).__name__}")
+            raise ParameterTypeError(f"The 'model' parameter of {owner} must be a FemModel; "
+                                     f"got {type(model).__name__}")
         self.model = model
         self.fixed_nodes = _check_fixed(fixed_nodes, model.n_nodes, owner)
         self.newton_tol_mm = check_positive(newton_tol_mm, "newton_tol_mm", owner)
         for name, value in (("max_iterations", max_iterations), ("refactor_after", refactor_after)):
             if not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"The '{name}' parameter of {owner} must be an integer >= 1; "
-                                 f"got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be an integer >= 1; "
+                                     f"got {value!r}")
         self.max_iterations = int(max_iterations)
         self.refactor_after = int(refactor_after)
         self.refactor_cost_ratio = check_positive(refactor_cost_ratio, "refactor_cost_ratio", owner)
         self.full_newton = bool(full_newton)
         if newton_matrix not in ("projected", "exact", "warped"):
-            raise ValueError(f"The 'newton_matrix' parameter of {owner} must be 'projected', "
-                             f"'exact' or 'warped'; got {newton_matrix!r}")
+            raise ParameterError(f"The 'newton_matrix' parameter of {owner} must be 'projected', "
+                                 f"'exact' or 'warped'; got {newton_matrix!r}")
         self.newton_matrix = newton_matrix
         self.rotate_factorization = bool(rotate_factorization)
         if linear_solver not in ("auto", "banded", "superlu"):
-            raise ValueError(f"The 'linear_solver' parameter of {owner} must be 'auto', 'banded' "
-                             f"or 'superlu'; got {linear_solver!r}")
+            raise ParameterError(f"The 'linear_solver' parameter of {owner} must be 'auto', 'banded' "
+                                 f"or 'superlu'; got {linear_solver!r}")
         if linear_solver == "auto":
             linear_solver = "superlu" if newton_matrix == "exact" else "banded"
         self.linear_solver = linear_solver

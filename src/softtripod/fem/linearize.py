@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._validation import as_array
-from ..errors import SimulationDiverged
+from ..errors import ParameterTypeError, SimulationDiverged
 from .integrators import free_dofs
 from .model import FemModel
 
@@ -43,8 +43,8 @@ def linearize(model: FemModel, x, fixed_nodes) -> tuple[sp.csr_matrix, sp.csr_ma
         Some element of ``x`` is inverted.
     """
     if not isinstance(model, FemModel):
-        raise TypeError(f"The 'model' parameter of linearize must be a FemModel; "
-                        f"got {type(model).__name__}")
+        raise ParameterTypeError(f"The 'model' parameter of linearize must be a FemModel; "
+                                 f"got {type(model).__name__}")
     x = np.ascontiguousarray(as_array(x, "x", "linearize", (model.n_nodes, 3)))
     dofs = free_dofs(model.n_nodes, fixed_nodes)
     pat, k_data, inverted = model._combined_data(x, dofs, 0.0, 1.0)

@@ -18,6 +18,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from ..errors import ParameterError
+
 __all__ = ["BandedCholesky", "SparseLU", "NotPositiveDefinite"]
 
 _DPBTRF = sla.get_lapack_funcs("pbtrf", dtype=np.float64)
@@ -66,14 +68,14 @@ class BandedCholesky:
             self._factor = None
             if info > 0:
                 raise NotPositiveDefinite(f"{info}-th leading minor not positive definite")
-            raise ValueError(f"illegal value in {-info}-th argument of internal pbtrf")
+            raise ParameterError(f"illegal value in {-info}-th argument of internal pbtrf")
         self._factor = factor
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve A y = rhs with the last factorisation."""
         y, info = _DPBTRS(self._factor, rhs[self._perm], lower=1, overwrite_b=1)
         if info != 0:
-            raise ValueError(f"illegal value in {-info}-th argument of internal pbtrs")
+            raise ParameterError(f"illegal value in {-info}-th argument of internal pbtrs")
         return y[self._inverse]
 
 

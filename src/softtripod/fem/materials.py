@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validation import as_array
+from ..errors import ParameterError
 
 __all__ = ["Material", "Corotational", "NeoHookean", "lame_parameters"]
 
@@ -86,11 +87,11 @@ class Material:
             out.append(arr)
         young, nu = out
         if np.any(young <= 0):
-            raise ValueError(f"The 'young_kPa' parameter of {owner} must be > 0; "
-                             f"got minimum {young.min()!r}")
+            raise ParameterError(f"The 'young_kPa' parameter of {owner} must be > 0; "
+                                 f"got minimum {young.min()!r}")
         if np.any(nu <= -1.0) or np.any(nu >= 0.5):
-            raise ValueError(f"The 'poisson' parameter of {owner} must be in (-1, 0.5); "
-                             f"got range [{nu.min()!r}, {nu.max()!r}]")
+            raise ParameterError(f"The 'poisson' parameter of {owner} must be in (-1, 0.5); "
+                                 f"got range [{nu.min()!r}, {nu.max()!r}]")
         return lame_parameters(young, nu)
 
 

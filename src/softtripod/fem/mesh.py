@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from .._validation import as_array
-from ..errors import ShapeError
+from ..errors import ParameterError, ShapeError
 
 __all__ = ["TetMesh", "box_mesh"]
 
@@ -168,12 +168,12 @@ def box_mesh(size_mm: tuple[float, float, float] = (1.0, 1.0, 1.0),
     """
     size = as_array(size_mm, "size_mm", "box_mesh", (3,))
     if np.any(size <= 0):
-        raise ValueError(f"The 'size_mm' parameter of box_mesh must be > 0; got {tuple(size)}")
+        raise ParameterError(f"The 'size_mm' parameter of box_mesh must be > 0; got {tuple(size)}")
     org = as_array(origin, "origin", "box_mesh", (3,))
     div = np.asarray(divisions)
     if div.shape != (3,) or not np.issubdtype(div.dtype, np.integer) or np.any(div < 1):
-        raise ValueError(f"The 'divisions' parameter of box_mesh must be 3 integers >= 1; "
-                         f"got {divisions!r}")
+        raise ParameterError(f"The 'divisions' parameter of box_mesh must be 3 integers >= 1; "
+                             f"got {divisions!r}")
     nx, ny, nz = (int(d) for d in div)
     axes = [np.linspace(0.0, size[a], int(div[a]) + 1) + org[a] for a in range(3)]
     gx, gy, gz = np.meshgrid(*axes, indexing="ij")

@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._validation import as_array, as_vector, check_nonnegative, check_positive
-from ..errors import ShapeError, SimulationDiverged
+from ..errors import ParameterError, ParameterTypeError, ShapeError, SimulationDiverged
 from . import kernels
 from .materials import Corotational, Material
 from .mesh import TetMesh
@@ -103,12 +103,12 @@ class FemModel:
                  gravity_mm_s2=(0.0, -9810.0, 0.0), lumped_mass: bool = True) -> None:
         owner = "FemModel"
         if not isinstance(mesh, TetMesh):
-            raise TypeError(f"The 'mesh' parameter of {owner} must be a TetMesh; "
-                            f"got {type(mesh).__name__}")
+            raise ParameterTypeError(f"The 'mesh' parameter of {owner} must be a TetMesh; "
+                                     f"got {type(mesh).__name__}")
         material = Corotational() if material is None else material
         if not isinstance(material, Material):
-            raise TypeError(f"The 'material' parameter of {owner} must be a Corotational or "
-                            f"NeoHookean; got {type(material).__name__}")
+            raise ParameterTypeError(f"The 'material' parameter of {owner} must be a Corotational or "
+                                     f"NeoHookean; got {type(material).__name__}")
         self.mesh = mesh
         self.material = material
         m = mesh.n_elements
@@ -116,8 +116,8 @@ class FemModel:
             check_positive(density_kg_mm3, "density_kg_mm3", owner)
         self.density_kg_mm3 = as_vector(density_kg_mm3, "density_kg_mm3", owner, m)
         if np.any(self.density_kg_mm3 <= 0):
-            raise ValueError(f"The 'density_kg_mm3' parameter of {owner} must be > 0; "
-                             f"got minimum {self.density_kg_mm3.min()!r}")
+            raise ParameterError(f"The 'density_kg_mm3' parameter of {owner} must be > 0; "
+                                 f"got minimum {self.density_kg_mm3.min()!r}")
         self.rayleigh_mass = check_nonnegative(rayleigh_mass, "rayleigh_mass", owner)
         self.rayleigh_stiffness = check_nonnegative(rayleigh_stiffness, "rayleigh_stiffness", owner)
         self.gravity_mm_s2 = as_array(gravity_mm_s2, "gravity_mm_s2", owner, (3,))

@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 
 from .._validation import as_vector, check_in_range, check_nonnegative, check_positive
-from ..errors import ConfigError, ShapeError
+from ..errors import ConfigError, ParameterError, ShapeError
 from .geometry import TripodGeometry
 from .meshing import MESH_LEVELS, REGION_CLAMP, REGION_TOP_PIECE, TripodMesh, mesh_tripod
 
@@ -448,7 +448,7 @@ class Tripod:
             Node indices; at least the 4 nearest free nodes when the disc holds fewer.
         """
         if leg not in (1, 2, 3):
-            raise ValueError(f"The 'leg' parameter of Tripod.leg_region must be 1, 2 or 3; got {leg!r}")
+            raise ParameterError(f"The 'leg' parameter of Tripod.leg_region must be 1, 2 or 3; got {leg!r}")
         check_in_range(position, "position", "Tripod.leg_region", 0.0, 1.0)
         check_positive(radius_mm, "radius_mm", "Tripod.leg_region")
         centre = self.geometry.leg_point(leg - 1, position)

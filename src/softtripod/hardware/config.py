@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from ..config import from_dict, load_toml
-from ..errors import ConfigError
+from ..errors import ConfigError, ParameterError
 from ..model.angles import _FLOOR_EPS_DEG, REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD
 from .protocols import KIT_MAX_DEG, KIT_MIN_DEG, MEGAPI_DEFAULT_SLOTS, KitProtocol, MegaPiProtocol
 
@@ -40,7 +40,7 @@ Triple = tuple[float, float, float]
 def _finite(values, name: str, owner: str) -> None:
     for v in values:
         if not math.isfinite(v):
-            raise ValueError(f"The '{name}' parameter of {owner} must be finite; got {values!r}")
+            raise ParameterError(f"The '{name}' parameter of {owner} must be finite; got {values!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,33 +109,33 @@ class ServoDriverConfig:
         owner = "ServoDriverConfig"
         if isinstance(self.max_unanswered, bool) or not isinstance(self.max_unanswered, int) \
                 or self.max_unanswered < 0:
-            raise ValueError(f"The 'max_unanswered' parameter of {owner} must be an integer >= 0; "
-                             f"got {self.max_unanswered!r}")
+            raise ParameterError(f"The 'max_unanswered' parameter of {owner} must be an integer >= 0; "
+                                 f"got {self.max_unanswered!r}")
         if self.protocol not in ("kit", "megapi"):
-            raise ValueError(f"The 'protocol' parameter of {owner} must be 'kit' or 'megapi'; "
-                             f"got {self.protocol!r}")
+            raise ParameterError(f"The 'protocol' parameter of {owner} must be 'kit' or 'megapi'; "
+                                 f"got {self.protocol!r}")
         if self.baudrate <= 0:
-            raise ValueError(f"The 'baudrate' parameter of {owner} must be > 0; got {self.baudrate!r}")
+            raise ParameterError(f"The 'baudrate' parameter of {owner} must be > 0; got {self.baudrate!r}")
         _finite(self.offset_deg, "offset_deg", owner)
         _finite(self.limits_deg, "limits_deg", owner)
         _finite(self.safe_pose_deg, "safe_pose_deg", owner)
         if any(s not in (1, -1) for s in self.sign):
-            raise ValueError(f"The 'sign' parameter of {owner} must hold +1 or -1; got {self.sign!r}")
+            raise ParameterError(f"The 'sign' parameter of {owner} must hold +1 or -1; got {self.sign!r}")
         low, high = self.limits_deg
         if not low < high:
-            raise ValueError(f"The 'limits_deg' parameter of {owner} must be (min, max) with "
-                             f"min < max; got {self.limits_deg!r}")
+            raise ParameterError(f"The 'limits_deg' parameter of {owner} must be (min, max) with "
+                                 f"min < max; got {self.limits_deg!r}")
         if any(not low <= a <= high for a in self.safe_pose_deg):
-            raise ValueError(f"The 'safe_pose_deg' parameter of {owner} must lie within "
-                             f"limits_deg {self.limits_deg!r}; got {self.safe_pose_deg!r}")
+            raise ParameterError(f"The 'safe_pose_deg' parameter of {owner} must lie within "
+                                 f"limits_deg {self.limits_deg!r}; got {self.safe_pose_deg!r}")
         if not (math.isfinite(self.max_step_deg) and self.max_step_deg >= 1.0):
             # The boards move in whole degrees: a smaller step could never move a servo.
-            raise ValueError(f"The 'max_step_deg' parameter of {owner} must be >= 1 (whole "
-                             f"degrees); got {self.max_step_deg!r}")
+            raise ParameterError(f"The 'max_step_deg' parameter of {owner} must be >= 1 (whole "
+                                 f"degrees); got {self.max_step_deg!r}")
         for name in ("watchdog_s", "ramp_period_s", "write_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"The '{name}' parameter of {owner} must be > 0; got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be > 0; got {value!r}")
         MegaPiProtocol(slots=self.slots)  # validates the slots even when the kit is used
         proto = self.board_protocol()
         for i in range(3):
@@ -143,9 +143,9 @@ class ServoDriverConfig:
                 # whole degrees as the driver sends them (servo_driver.whole_board_from_rad)
                 board = math.floor(self.offset_deg[i] + self.sign[i] * u + _FLOOR_EPS_DEG)
                 if not proto.min_deg <= board <= proto.max_deg:
-                    raise ValueError(
-                        f"The 'limits_deg' parameter of {owner} must map inside the board's range "
-                        f"[{proto.min_deg}, {proto.max_deg}] degrees; servo {i + 1} reaches {board:g}")
+                    raise ParameterError(
+                            f"The 'limits_deg' parameter of {owner} must map inside the board's range "
+                            f"[{proto.min_deg}, {proto.max_deg}] degrees; servo {i + 1} reaches {board:g}")
 
     def board_protocol(self) -> KitProtocol | MegaPiProtocol:
         """The protocol object (encoder) this configuration describes."""
@@ -200,21 +200,21 @@ class LoopConfig:
     def __post_init__(self):
         owner = "LoopConfig"
         if self.pacing not in ("mocap", "timer"):
-            raise ValueError(f"The 'pacing' parameter of {owner} must be 'mocap' or 'timer'; "
-                             f"got {self.pacing!r}")
+            raise ParameterError(f"The 'pacing' parameter of {owner} must be 'mocap' or 'timer'; "
+                                 f"got {self.pacing!r}")
         if self.on_mocap_loss not in ("resume", "stop"):
-            raise ValueError(f"The 'on_mocap_loss' parameter of {owner} must be 'resume' or "
-                             f"'stop'; got {self.on_mocap_loss!r}")
+            raise ParameterError(f"The 'on_mocap_loss' parameter of {owner} must be 'resume' or "
+                                 f"'stop'; got {self.on_mocap_loss!r}")
         for name in ("rate_hz", "mocap_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"The '{name}' parameter of {owner} must be > 0; got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be > 0; got {value!r}")
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ValueError(f"The 'duration_s' parameter of {owner} must be > 0; got {self.duration_s!r}")
+            raise ParameterError(f"The 'duration_s' parameter of {owner} must be > 0; got {self.duration_s!r}")
         for name in ("give_up_s", "command_latency_s", "capture_latency_s", "status_interval_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"The '{name}' parameter of {owner} must be >= 0; got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be >= 0; got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -243,17 +243,17 @@ class ReferenceConfig:
     def __post_init__(self):
         owner = "ReferenceConfig"
         if self.kind not in ("hold", "constant", "steps", "paper"):
-            raise ValueError(f"The 'kind' parameter of {owner} must be 'hold', 'constant', "
-                             f"'steps' or 'paper'; got {self.kind!r}")
+            raise ParameterError(f"The 'kind' parameter of {owner} must be 'hold', 'constant', "
+                                 f"'steps' or 'paper'; got {self.kind!r}")
         _finite(self.point_mm, "point_mm", owner)
         for row in self.steps:
             _finite(row, "steps", owner)
         times = [row[0] for row in self.steps]
         if self.kind == "steps" and not self.steps:
-            raise ValueError(f"The 'steps' parameter of {owner} must not be empty when kind = 'steps'")
+            raise ParameterError(f"The 'steps' parameter of {owner} must not be empty when kind = 'steps'")
         if any(b <= a for a, b in zip(times, times[1:])) or any(t < 0 for t in times):
-            raise ValueError(f"The 'steps' parameter of {owner} must have increasing times >= 0; "
-                             f"got {times!r}")
+            raise ParameterError(f"The 'steps' parameter of {owner} must have increasing times >= 0; "
+                                 f"got {times!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -285,15 +285,15 @@ class CalibrationConfig:
     def __post_init__(self):
         owner = "CalibrationConfig"
         if len(self.poses_deg) < 3 or len(self.poses_deg) != len(self.points_mm):
-            raise ValueError(f"The 'poses_deg' and 'points_mm' parameters of {owner} must list the "
-                             f"same number (>= 3) of poses; got {len(self.poses_deg)} and "
-                             f"{len(self.points_mm)}")
+            raise ParameterError(f"The 'poses_deg' and 'points_mm' parameters of {owner} must list the "
+                                 f"same number (>= 3) of poses; got {len(self.poses_deg)} and "
+                                 f"{len(self.points_mm)}")
         for row in [*self.poses_deg, *self.points_mm]:
             _finite(row, "poses_deg/points_mm", owner)
         if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
-            raise ValueError(f"The 'settle_s' parameter of {owner} must be >= 0; got {self.settle_s!r}")
+            raise ParameterError(f"The 'settle_s' parameter of {owner} must be >= 0; got {self.settle_s!r}")
         if self.samples < 1:
-            raise ValueError(f"The 'samples' parameter of {owner} must be >= 1; got {self.samples!r}")
+            raise ParameterError(f"The 'samples' parameter of {owner} must be >= 1; got {self.samples!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -336,7 +336,7 @@ class RobotConfig:
 
     def __post_init__(self):
         if "kind" not in self.controller:
-            raise ValueError("The 'controller' parameter of RobotConfig must have a 'kind' key")
+            raise ParameterError("The 'controller' parameter of RobotConfig must have a 'kind' key")
 
 
 def load_robot_config(path: str | Path) -> RobotConfig:

@@ -15,6 +15,7 @@ import dataclasses
 
 import numpy as np
 
+from ..errors import ParameterError, ParameterTypeError
 from .config import ServoDriverConfig
 from .servo_driver import whole_board_from_rad
 from .servo_emulator import ServoBoardEmulator
@@ -63,8 +64,8 @@ def build_emulated_plant(kind: str = "nominal", mismatch: bool = True):
 
         plant = build_reduced_plant({}, ())
         return plant, plant.config.internal_dt_s
-    raise ValueError(f"The 'kind' parameter of build_emulated_plant must be 'nominal', 'fem' or 'reduced'; "
-                     f"got {kind!r}")
+    raise ParameterError(f"The 'kind' parameter of build_emulated_plant must be 'nominal', 'fem' or 'reduced'; "
+                         f"got {kind!r}")
 
 
 class EmulatedRobot:
@@ -144,8 +145,8 @@ class EmulatedRobot:
             return self
         servo = self.servo or ServoDriverConfig()
         if not isinstance(servo, ServoDriverConfig):
-            raise TypeError("The 'servo' parameter of EmulatedRobot must be a ServoDriverConfig; "
-                            f"got {type(servo).__name__}")
+            raise ParameterTypeError("The 'servo' parameter of EmulatedRobot must be a ServoDriverConfig; "
+                                     f"got {type(servo).__name__}")
         model = self.servo_model or ServoModel(ServoConfig(resolution_rad=0.0))
         self.robot = VirtualRobot(self.plant, model, offset_deg=servo.offset_deg, sign=servo.sign,
                                   dt_s=self.dt_s)

@@ -22,7 +22,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import PortInUseError
+from ..errors import NotResetError, ParameterError, ParameterTypeError, PortInUseError
 from .protocols import MEGAPI_ACK, REST_BOARD_DEG, KitProtocol, MegaPiProtocol
 
 __all__ = ["ServoBoardEmulator"]
@@ -73,7 +73,7 @@ class ServoBoardEmulator:
     def endpoint(self) -> str:
         """Where a driver connects: a pty path or ``socket://127.0.0.1:PORT`` (after start)."""
         if self._endpoint is None:
-            raise RuntimeError("ServoBoardEmulator.endpoint is known only after start()")
+            raise NotResetError("ServoBoardEmulator.endpoint is known only after start()")
         return self._endpoint
 
     @property
@@ -93,8 +93,8 @@ class ServoBoardEmulator:
             return self
         spec = self.endpoint_spec
         if not isinstance(self.protocol, (KitProtocol, MegaPiProtocol)):
-            raise TypeError("The 'protocol' parameter of ServoBoardEmulator must be a KitProtocol "
-                            f"or a MegaPiProtocol; got {self.protocol!r}")
+            raise ParameterTypeError("The 'protocol' parameter of ServoBoardEmulator must be a KitProtocol "
+                                     f"or a MegaPiProtocol; got {self.protocol!r}")
         self._decoder = self.protocol.decoder(self.initial_deg)
         self._stop.clear()
         if spec == "pty":
@@ -121,8 +121,8 @@ class ServoBoardEmulator:
             self._endpoint = f"socket://127.0.0.1:{server.getsockname()[1]}"
             target = self._serve_socket
         else:
-            raise ValueError("The 'endpoint' parameter of ServoBoardEmulator must be 'pty' or a "
-                             f"TCP port 0..65535; got {spec!r}")
+            raise ParameterError("The 'endpoint' parameter of ServoBoardEmulator must be 'pty' or a "
+                                 f"TCP port 0..65535; got {spec!r}")
         self._thread = threading.Thread(target=target, name="servo-board-emulator", daemon=True)
         self._thread.start()
         return self

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..model.nominal import NominalModel
 from .least_squares import r_squared
 
@@ -90,8 +91,8 @@ def compare_models(models: dict[str, NominalModel], reference: str, derivatives=
         [A_v, A_p, B] divided by the reference's, per matrix) and ``static_gain_relative_difference``.
     """
     if reference not in models:
-        raise ValueError(f"The 'reference' parameter of compare_models must be one of "
-                         f"{', '.join(models)}; got {reference!r}")
+        raise ParameterError(f"The 'reference' parameter of compare_models must be one of "
+                             f"{', '.join(models)}; got {reference!r}")
     ref = models[reference]
     ref_gain = static_gain(ref)
     out = {}

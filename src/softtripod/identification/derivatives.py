@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validation import as_array, check_positive
-from ..errors import ShapeError
+from ..errors import ParameterError, ShapeError
 
 __all__ = ["DERIVATIVE_METHODS", "DEFAULT_SETTINGS", "estimate_derivatives", "savgol_derivatives"]
 
@@ -36,8 +36,8 @@ def _check_time(t: np.ndarray, owner: str) -> np.ndarray:
         raise ShapeError(f"The 't' parameter of {owner} must hold at least 3 samples; got {t.size}")
     if np.any(np.diff(t) <= 0):
         k = int(np.argmax(np.diff(t) <= 0))
-        raise ValueError(f"The 't' parameter of {owner} must be strictly increasing; "
-                         f"got t[{k + 1}] = {float(t[k + 1])!r} after t[{k}] = {float(t[k])!r}")
+        raise ParameterError(f"The 't' parameter of {owner} must be strictly increasing; "
+                             f"got t[{k + 1}] = {float(t[k + 1])!r} after t[{k}] = {float(t[k])!r}")
     return t
 
 
@@ -68,7 +68,7 @@ def savgol_derivatives(t, P, window_s: float = 0.15, polyorder: int = 3) -> np.n
     P = as_array(P, "P", owner, (t.size, None))
     check_positive(window_s, "window_s", owner)
     if not isinstance(polyorder, int) or polyorder < 2:
-        raise ValueError(f"The 'polyorder' parameter of {owner} must be an integer >= 2; got {polyorder!r}")
+        raise ParameterError(f"The 'polyorder' parameter of {owner} must be an integer >= 2; got {polyorder!r}")
     dt = float(np.median(np.diff(t)))
     uniform = np.allclose(np.diff(t), dt, rtol=1e-6, atol=1e-9)
     grid = t if uniform else np.arange(t[0], t[-1] + 0.5 * dt, dt)
@@ -78,8 +78,8 @@ def savgol_derivatives(t, P, window_s: float = 0.15, polyorder: int = 3) -> np.n
     if window > grid.size:
         window = grid.size if grid.size % 2 else grid.size - 1
     if window <= polyorder:
-        raise ValueError(f"The record given to {owner} is too short for a window of degree {polyorder}; "
-                         f"got {grid.size} samples")
+        raise ParameterError(f"The record given to {owner} is too short for a window of degree {polyorder}; "
+                             f"got {grid.size} samples")
     out = np.empty((grid.size, 3, Y.shape[1]))
     for order in range(3):
         out[:, order] = savgol_filter(Y, window, polyorder, deriv=order, delta=dt, axis=0, mode="interp")
@@ -113,25 +113,25 @@ def estimate_derivatives(t, P, method: str = "homd", differentiator: dict | None
     """
     owner = "estimate_derivatives"
     if method not in DERIVATIVE_METHODS:
-        raise ValueError(f"The 'method' parameter of {owner} must be one of "
-                         f"{', '.join(DERIVATIVE_METHODS)}; got {method!r}")
+        raise ParameterError(f"The 'method' parameter of {owner} must be one of "
+                             f"{', '.join(DERIVATIVE_METHODS)}; got {method!r}")
     t = _check_time(t, owner)
     P = as_array(P, "P", owner, (t.size, None))
     table = {**DEFAULT_SETTINGS[method], **(differentiator or {})}
     # Keys that could only be ignored are refused: silently overriding them would hide a mistake.
     given_order = table.pop("order", 2)
     if isinstance(given_order, bool) or given_order != 2:
-        raise ValueError(f"The 'differentiator' parameter of {owner} must have order = 2 (P'' is "
-                         f"needed); got order = {given_order!r}")
+        raise ParameterError(f"The 'differentiator' parameter of {owner} must have order = 2 (P'' is "
+                             f"needed); got order = {given_order!r}")
     given_method = table.pop("method", method)
     if given_method != method:
-        raise ValueError(f"The 'differentiator' parameter of {owner} has method = "
-                         f"{given_method!r}, which conflicts with method = {method!r}")
+        raise ParameterError(f"The 'differentiator' parameter of {owner} has method = "
+                             f"{given_method!r}, which conflicts with method = {method!r}")
     if method == "savgol":
         unknown = sorted(set(table) - {"window_s", "polyorder"})
         if unknown:
-            raise ValueError(f"The 'differentiator' parameter of {owner} has unknown key "
-                             f"'{unknown[0]}' for method 'savgol' (allowed: polyorder, window_s)")
+            raise ParameterError(f"The 'differentiator' parameter of {owner} has unknown key "
+                                 f"'{unknown[0]}' for method 'savgol' (allowed: polyorder, window_s)")
         return savgol_derivatives(t, P, **table)
     from ..estimation import build_differentiator
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._validation import as_array, as_vector
 from ..control.base import Controller
-from ..errors import NotResetError, ShapeError
+from ..errors import NotResetError, ParameterError, ParameterTypeError, ShapeError
 
 __all__ = ["ExcitationSignal", "ExcitationPlayer", "EXCITATIONS", "named_excitation"]
 
@@ -66,10 +66,10 @@ class ExcitationSignal:
                 raise ShapeError(f"The 'phases_rad' parameter of {owner} must have the shape of "
                                  f"'omegas_rad_s' {omegas.shape}; got {phases.shape}")
         if not (math.isfinite(self.scale_deg) and math.isfinite(self.duration_s)):
-            raise ValueError(f"The 'scale_deg' and 'duration_s' parameters of {owner} must be finite; "
-                             f"got {self.scale_deg!r}, {self.duration_s!r}")
+            raise ParameterError(f"The 'scale_deg' and 'duration_s' parameters of {owner} must be finite; "
+                                 f"got {self.scale_deg!r}, {self.duration_s!r}")
         if self.duration_s <= 0:
-            raise ValueError(f"The 'duration_s' parameter of {owner} must be > 0; got {self.duration_s!r}")
+            raise ParameterError(f"The 'duration_s' parameter of {owner} must be > 0; got {self.duration_s!r}")
 
     def _omegas(self) -> np.ndarray:
         omegas = as_array(self.omegas_rad_s, "omegas_rad_s", "ExcitationSignal")
@@ -131,8 +131,8 @@ def named_excitation(name: str, duration_s: float | None = None) -> ExcitationSi
         Replace the signal's duration, s.
     """
     if name not in EXCITATIONS:
-        raise ValueError(f"The 'name' parameter of named_excitation must be one of "
-                         f"{', '.join(sorted(EXCITATIONS))}; got {name!r}")
+        raise ParameterError(f"The 'name' parameter of named_excitation must be one of "
+                             f"{', '.join(sorted(EXCITATIONS))}; got {name!r}")
     signal = EXCITATIONS[name]
     if duration_s is not None:
         signal = dataclasses.replace(signal, duration_s=duration_s)
@@ -156,8 +156,8 @@ class ExcitationPlayer(Controller):
     def reset(self, y0, t0: float = 0.0, u0=None) -> None:
         """Start the signal's clock at ``t0`` (s); the measurement ``y0`` (mm) is not used."""
         if not isinstance(self.signal, ExcitationSignal):
-            raise TypeError(f"The 'signal' parameter of ExcitationPlayer must be an ExcitationSignal; "
-                            f"got {self.signal!r}")
+            raise ParameterTypeError(f"The 'signal' parameter of ExcitationPlayer must be an ExcitationSignal; "
+                                     f"got {self.signal!r}")
         self._t0 = float(t0)
 
     def step(self, y, t: float, ref, u_applied) -> np.ndarray:

@@ -12,12 +12,14 @@ import math
 
 import numpy as np
 
+from ..errors import ParameterError
+
 __all__ = ["Push", "AddedMass"]
 
 
 def _check_leg(leg: int, owner: str) -> None:
     if leg not in (1, 2, 3):
-        raise ValueError(f"The 'leg' parameter of {owner} must be 1, 2 or 3; got {leg!r}")
+        raise ParameterError(f"The 'leg' parameter of {owner} must be 1, 2 or 3; got {leg!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,11 +50,11 @@ class Push:
     def __post_init__(self):
         _check_leg(self.leg, "Push")
         if self.duration_s <= 0 or self.start_s < 0 or self.ramp_s < 0:
-            raise ValueError("Push needs start_s >= 0, duration_s > 0 and ramp_s >= 0")
+            raise ParameterError("Push needs start_s >= 0, duration_s > 0 and ramp_s >= 0")
         if not 0.0 <= self.position <= 1.0:
-            raise ValueError(f"The 'position' parameter of Push must be in [0, 1]; got {self.position!r}")
+            raise ParameterError(f"The 'position' parameter of Push must be in [0, 1]; got {self.position!r}")
         if len(self.force_mN) != 3 or not all(math.isfinite(f) for f in self.force_mN):
-            raise ValueError(f"The 'force_mN' parameter of Push must be 3 finite numbers; got {self.force_mN!r}")
+            raise ParameterError(f"The 'force_mN' parameter of Push must be 3 finite numbers; got {self.force_mN!r}")
 
     def scale(self, t: float) -> float:
         """Fraction (0..1) of the force applied at time t (s): trapezoid with ramps of ramp_s."""
@@ -97,9 +99,9 @@ class AddedMass:
     def __post_init__(self):
         _check_leg(self.leg, "AddedMass")
         if not self.mass_kg > 0 or self.start_s < 0:
-            raise ValueError(f"AddedMass needs mass_kg > 0 and start_s >= 0; got {self.mass_kg!r}, {self.start_s!r}")
+            raise ParameterError(f"AddedMass needs mass_kg > 0 and start_s >= 0; got {self.mass_kg!r}, {self.start_s!r}")
         if not 0.0 <= self.position <= 1.0:
-            raise ValueError(f"The 'position' parameter of AddedMass must be in [0, 1]; got {self.position!r}")
+            raise ParameterError(f"The 'position' parameter of AddedMass must be in [0, 1]; got {self.position!r}")
 
     def active(self, t: float) -> bool:
         """Whether the mass is on at time t (s)."""

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .._validation import as_array, check_nonnegative, check_positive
-from ..errors import ShapeError
+from ..errors import ParameterError, ShapeError
 
 __all__ = ["error_norm", "settling_time", "overshoot", "iae", "rms_error", "max_error",
            "recovery_time", "steady_state_error", "saturated_fraction", "to_json_value"]
@@ -25,7 +25,7 @@ def _signals(t, err, owner: str) -> tuple[np.ndarray, np.ndarray]:
         raise ShapeError(f"The 'err' parameter of {owner} must have one sample per time; "
                          f"got {err.shape[0]} samples for {t.size} times")
     if t.size and np.any(np.diff(t) < 0):
-        raise ValueError(f"The 't' parameter of {owner} must be non-decreasing")
+        raise ParameterError(f"The 't' parameter of {owner} must be non-decreasing")
     return t, err
 
 
@@ -110,7 +110,7 @@ def overshoot(P, target, initial) -> float:
     direction = target - as_array(initial, "initial", owner, (3,))
     size = float(np.linalg.norm(direction))
     if size == 0.0:
-        raise ValueError(f"The 'initial' parameter of {owner} must differ from 'target'")
+        raise ParameterError(f"The 'initial' parameter of {owner} must differ from 'target'")
     if P.shape[0] == 0:
         return 0.0
     beyond = (P - target) @ (direction / size)

@@ -32,7 +32,7 @@ from typing import Literal
 import numpy as np
 
 from ..._validation import check_nonnegative, check_positive
-from ...errors import ConfigError, HardwareTimeout, NotResetError, ProtocolError
+from ...errors import ConfigError, HardwareTimeout, NotResetError, ParameterError, ProtocolError
 from .modeldef import MarkerSetDescription, RigidBodyDescription, decode_model_definitions
 from .protocol import (DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, MAX_PAYLOAD_BYTES, NAT_CONNECT,
                        NAT_DISCONNECT, NAT_FRAMEOFDATA, NAT_KEEPALIVE, NAT_MESSAGESTRING,
@@ -81,24 +81,24 @@ def _has_placeholder(markers: np.ndarray) -> bool:
 
 def _check_ipv4(value, key: str) -> str:
     if not isinstance(value, str):
-        raise ValueError(f"The '{key}' parameter of NatNetClientConfig must be a dotted IPv4 "
-                         f"address; got {value!r}")
+        raise ParameterError(f"The '{key}' parameter of NatNetClientConfig must be a dotted IPv4 "
+                             f"address; got {value!r}")
     try:
         packed = socket.inet_aton(value)
     except OSError as exc:
-        raise ValueError(f"The '{key}' parameter of NatNetClientConfig must be a dotted IPv4 "
-                         f"address; got {value!r}") from exc
+        raise ParameterError(f"The '{key}' parameter of NatNetClientConfig must be a dotted IPv4 "
+                             f"address; got {value!r}") from exc
     if socket.inet_ntoa(packed) != value:
-        raise ValueError(f"The '{key}' parameter of NatNetClientConfig must be a dotted IPv4 "
-                         f"address (four decimal numbers); got {value!r}")
+        raise ParameterError(f"The '{key}' parameter of NatNetClientConfig must be a dotted IPv4 "
+                             f"address (four decimal numbers); got {value!r}")
     return value
 
 
 def _check_port(value, key: str, allow_zero: bool) -> int:
     low = 0 if allow_zero else 1
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= 65535:
-        raise ValueError(f"The '{key}' parameter of NatNetClientConfig must be an integer in "
-                         f"[{low}, 65535]; got {value!r}")
+        raise ParameterError(f"The '{key}' parameter of NatNetClientConfig must be an integer in "
+                             f"[{low}, 65535]; got {value!r}")
     return value
 
 
@@ -175,22 +175,22 @@ class NatNetClientConfig:
         if self.multicast_group is not None:
             _check_ipv4(self.multicast_group, "multicast_group")
             if not 224 <= int(self.multicast_group.split(".")[0]) <= 239:
-                raise ValueError(f"The 'multicast_group' parameter of {owner} must be in "
-                                 f"224.0.0.0/4; got {self.multicast_group!r}")
+                raise ParameterError(f"The 'multicast_group' parameter of {owner} must be in "
+                                     f"224.0.0.0/4; got {self.multicast_group!r}")
         if self.source not in ("marker_set", "labeled_markers", "rigid_body"):
-            raise ValueError(f"The 'source' parameter of {owner} must be 'marker_set', "
-                             f"'labeled_markers' or 'rigid_body'; got {self.source!r}")
+            raise ParameterError(f"The 'source' parameter of {owner} must be 'marker_set', "
+                                 f"'labeled_markers' or 'rigid_body'; got {self.source!r}")
         if not isinstance(self.marker_set, str) or not self.marker_set:
-            raise ValueError(f"The 'marker_set' parameter of {owner} must be a non-empty string; "
-                             f"got {self.marker_set!r}")
+            raise ParameterError(f"The 'marker_set' parameter of {owner} must be a non-empty string; "
+                                 f"got {self.marker_set!r}")
         for key, low in (("rigid_body_id", 0), ("marker_count", 1)):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"The '{key}' parameter of {owner} must be an integer >= {low}; "
-                                 f"got {value!r}")
+                raise ParameterError(f"The '{key}' parameter of {owner} must be an integer >= {low}; "
+                                     f"got {value!r}")
         if not isinstance(self.transform, CaptureTransform):
-            raise ValueError(f"The 'transform' parameter of {owner} must be a CaptureTransform; "
-                             f"got {self.transform!r}")
+            raise ParameterError(f"The 'transform' parameter of {owner} must be a CaptureTransform; "
+                                 f"got {self.transform!r}")
         self.timeout_s = check_positive(self.timeout_s, "timeout_s", owner)
         self.keepalive_interval_s = check_positive(self.keepalive_interval_s,
                                                    "keepalive_interval_s", owner)
@@ -199,14 +199,14 @@ class NatNetClientConfig:
         self.max_speed_mm_s = check_nonnegative(self.max_speed_mm_s, "max_speed_mm_s", owner)
         box = (self.workspace_min_mm, self.workspace_max_mm)
         if (box[0] is None) != (box[1] is None):
-            raise ValueError(f"The 'workspace_min_mm' and 'workspace_max_mm' parameters of {owner} "
-                             f"must both be set or both be None; got {box!r}")
+            raise ParameterError(f"The 'workspace_min_mm' and 'workspace_max_mm' parameters of {owner} "
+                                 f"must both be set or both be None; got {box!r}")
         if box[0] is not None:
             low, high = (np.asarray(b, dtype=float) for b in box)
             if low.shape != (3,) or high.shape != (3,) or not np.all(np.isfinite([low, high])) \
                     or not np.all(low < high):
-                raise ValueError(f"The 'workspace_min_mm' and 'workspace_max_mm' parameters of "
-                                 f"{owner} must be three finite mm each, min < max; got {box!r}")
+                raise ParameterError(f"The 'workspace_min_mm' and 'workspace_max_mm' parameters of "
+                                     f"{owner} must be three finite mm each, min < max; got {box!r}")
 
 
 @dataclasses.dataclass(frozen=True)

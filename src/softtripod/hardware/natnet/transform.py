@@ -23,7 +23,7 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 
 from ..._validation import as_array, check_nonnegative, check_positive
-from ...errors import HardwareTimeout, ShapeError, SingularMatrixError
+from ...errors import HardwareTimeout, ParameterError, ShapeError, SingularMatrixError
 
 __all__ = ["CaptureTransform", "CalibrationResult", "fit_capture_transform",
            "calibrate_transform"]
@@ -73,9 +73,9 @@ class CaptureTransform:
         rot = as_array(self.rotation, "rotation", owner, (3, 3))
         error = np.max(np.abs(rot.T @ rot - np.eye(3)))
         if error > _ORTHONORMAL_TOLERANCE or np.linalg.det(rot) <= 0.0:
-            raise ValueError(f"The 'rotation' parameter of {owner} must be a rotation matrix "
-                             f"(orthonormal, determinant +1); got {rot.tolist()!r} "
-                             f"(|R^T R - I| = {error:.3g}, det = {np.linalg.det(rot):.3g})")
+            raise ParameterError(f"The 'rotation' parameter of {owner} must be a rotation matrix "
+                                 f"(orthonormal, determinant +1); got {rot.tolist()!r} "
+                                 f"(|R^T R - I| = {error:.3g}, det = {np.linalg.det(rot):.3g})")
         rot = _nearest_rotation(rot)
         trans = as_array(self.translation, "translation", owner, (3,))
         scale = check_positive(self.scale, "scale", owner)
@@ -281,8 +281,8 @@ def calibrate_transform(client: _FrameSource, command: Callable[[np.ndarray], No
     settle = check_nonnegative(settle_s, "settle_s", owner)
     timeout = check_positive(frame_timeout_s, "frame_timeout_s", owner)
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise ValueError(f"The 'samples' parameter of {owner} must be an integer >= 1; "
-                         f"got {samples!r}")
+        raise ParameterError(f"The 'samples' parameter of {owner} must be an integer >= 1; "
+                             f"got {samples!r}")
     measured = np.empty((len(poses), 3))
     for i, u in enumerate(poses):
         command(u)
