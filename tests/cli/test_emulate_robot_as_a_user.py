@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from softtripod import scenarios
 from softtripod.hardware.robot_log import read_robot_log
 
 pytestmark = [pytest.mark.network]
 
-ROOT = Path(__file__).resolve().parents[2]
-KIT = ROOT / "scenarios" / "robot" / "kit.toml"
+KIT = scenarios.path("robot/kit.toml")
 # The console script when it is installed next to this interpreter, as a user types it.
 _SCRIPT = Path(sys.executable).with_name("softtripod")
 CLI = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "softtripod.cli.main"]

@@ -19,13 +19,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from softtripod import scenarios
 from softtripod.cli.main import main
 from softtripod.identification import named_excitation, write_log
 from softtripod.model import NominalModel
 from softtripod.simulation import runner
 
-ROOT = Path(__file__).resolve().parents[2]
-STEP = ROOT / "scenarios" / "examples" / "step_y.toml"
+STEP = scenarios.path("examples/step_y.toml")
 PRECIOUS = b"precious output of an earlier run\n"
 IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
 

@@ -1,12 +1,12 @@
 """``softtripod simulate``: writes log.csv, metrics.json and the PNGs; bad scenarios exit 1."""
 
 import json
-from pathlib import Path
 
+from softtripod import scenarios
 from softtripod.cli.main import main
 from softtripod.simulation.record import RunResult
 
-STEP = Path(__file__).resolve().parents[2] / "scenarios" / "examples" / "step_y.toml"
+STEP = scenarios.path("examples/step_y.toml")
 
 
 def test_simulate_writes_the_three_outputs(tmp_path, capsys):

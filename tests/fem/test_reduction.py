@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from softtripod import scenarios
 from softtripod.errors import DataFileError
 from softtripod.fem.reduction import ReducedTripodModel, ReductionSettings, ecsw_weights, pod_basis
 from softtripod.fem.tripod import Tripod
@@ -135,12 +136,11 @@ def test_save_and_load_round_trip_and_refuse_another_tripod(trained, tmp_path):
 
 def test_a_reduced_run_through_simulate_writes_the_full_runs_columns(trained, tmp_path):
     import shutil
-    from pathlib import Path
 
     from softtripod.cli.main import main
 
     tripod, rom, _ = trained
-    paper = Path(__file__).resolve().parents[2] / "scenarios" / "paper"
+    paper = scenarios.ROOT / "paper"
     shutil.copy(paper / "model_identified.toml", tmp_path / "model_identified.toml")
     rom.save(tmp_path / "rom.npz")
     text = (paper / "step_y.toml").read_text()

@@ -1,16 +1,16 @@
 """Robot configuration files: strict loading, the example files, relative model paths."""
 
 import math
-from pathlib import Path
 
 import pytest
 
+from softtripod import scenarios
 from softtripod.config import from_dict
 from softtripod.errors import ConfigError
 from softtripod.hardware.config import LoopConfig, ReferenceConfig, RobotConfig, load_robot_config
 from softtripod.model.angles import REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD
 
-SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios" / "robot"
+SCENARIOS = scenarios.ROOT / "robot"
 
 
 @pytest.mark.parametrize("name", ["kit.toml", "megapi.toml"])

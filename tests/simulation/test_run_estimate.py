@@ -2,16 +2,16 @@
 
 import dataclasses
 import tracemalloc
-from pathlib import Path
 
 import pytest
 
+from softtripod import scenarios
 from softtripod.errors import ResourceLimitError
 from softtripod.experiments.scenario import estimate_scenario, load_scenario, run_scenario
 from softtripod.simulation import runner
 from softtripod.simulation.runner import MAX_RUN_BYTES, MAX_TIME_STEPS, estimate_run
 
-STEP = Path(__file__).resolve().parents[2] / "scenarios" / "examples" / "step_y.toml"
+STEP = scenarios.path("examples/step_y.toml")
 
 
 def test_counts_follow_the_loop_timing():

@@ -1,11 +1,11 @@
 """Scenario files: the examples load and run; every kind of mistake names its dotted key."""
 
 import copy
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from softtripod import scenarios
 from softtripod.config import load_toml
 from softtripod.errors import ConfigError
 from softtripod.experiments.scenario import Scenario, load_scenario, run_scenario, scenario_metrics
@@ -13,7 +13,7 @@ from softtripod.model.angles import U_MAX_RAD, U_MIN_RAD
 from softtripod.model.nominal import NominalModel
 from softtripod.simulation.disturbances import AddedMass, Push
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "scenarios" / "examples"
+EXAMPLES = scenarios.ROOT / "examples"
 STEP = EXAMPLES / "step_y.toml"
 
 

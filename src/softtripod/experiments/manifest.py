@@ -1,10 +1,11 @@
 """The reproduction manifest: which scenario file each experiment of Section VII runs, and with which controllers.
 
-``scenarios/paper/reproduce.toml`` lists the experiments (each one a scenario file beside it), the
-controller variants (each one a ``[controller]`` table that replaces the scenario's), the
-identification run, the PID tuning, and the overrides of the full and the ``--quick`` runs. It is
-loaded strictly with :func:`softtripod.config.from_dict`: unknown keys, wrong types and bad values
-raise :class:`~softtripod.errors.ConfigError` naming the dotted key.
+The shipped ``paper/reproduce.toml`` (:mod:`softtripod.scenarios`) lists the experiments (each one
+a scenario file beside it), the controller variants (each one a ``[controller]`` table that
+replaces the scenario's), the identification run, the PID tuning, and the overrides of the full
+and the ``--quick`` runs. It is loaded strictly with :func:`softtripod.config.from_dict`: unknown
+keys, wrong types and bad values raise :class:`~softtripod.errors.ConfigError` naming the dotted
+key.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
+from .. import scenarios
 from ..config import from_dict, load_toml
 from ..errors import ConfigError, ParameterError
 
@@ -28,8 +30,8 @@ CONTROLLERS = ("proposed", "proposed_no_compensation", "pid", "adrc", "smc", "pr
 METRICS = ("settling_time_s", "overshoot_mm", "rms_error_mm", "max_error_mm", "recovery_time_s",
            "steady_state_error_mm", "saturated_fraction")
 
-#: The manifest shipped with the package's scenarios.
-DEFAULT_MANIFEST = Path(__file__).resolve().parents[3] / "scenarios" / "paper" / "reproduce.toml"
+#: The manifest shipped with the package's scenarios (package data, see :mod:`softtripod.scenarios`).
+DEFAULT_MANIFEST = scenarios.ROOT / "paper" / "reproduce.toml"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -241,7 +243,7 @@ def load_manifest(path: str | Path = DEFAULT_MANIFEST) -> Manifest:
     Parameters
     ----------
     path : str or Path
-        The manifest TOML (default: ``scenarios/paper/reproduce.toml``).
+        The manifest TOML (default: :data:`DEFAULT_MANIFEST`, the shipped ``paper/reproduce.toml``).
 
     Raises
     ------
