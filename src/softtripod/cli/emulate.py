@@ -21,6 +21,8 @@ import sys
 import threading
 import time
 
+from .. import scenarios
+
 __all__ = ["add_parser", "run"]
 
 
@@ -40,7 +42,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="servo-board protocol (default kit)")
     parser.add_argument("--serial", default="pty", metavar="pty|PORT",
                         help="servo link: 'pty' (default) or a TCP port on 127.0.0.1 (0 = free port)")
-    parser.add_argument("--config", metavar="ROBOT.toml",
+    parser.add_argument("--config", metavar="ROBOT.toml", type=scenarios.resolve,
                         help="take the servo mapping (offset_deg, sign, slots, protocol) from this "
                              "robot file's [servo] table")
     parser.add_argument("--address", default="127.0.0.1", help="NatNet address (default 127.0.0.1)")

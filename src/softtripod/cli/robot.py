@@ -17,6 +17,8 @@ import dataclasses
 import json
 import sys
 
+from .. import scenarios
+
 __all__ = ["add_parser", "run"]
 
 
@@ -30,7 +32,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """
     parser = subparsers.add_parser("robot", help="run a controller on a real (or emulated) robot",
                                    description=__doc__.split("\n\n")[0])
-    parser.add_argument("config", help="robot TOML file ([servo], [mocap], [loop], [controller], ...)")
+    parser.add_argument("config", type=scenarios.resolve,
+                        help="robot TOML file ([servo], [mocap], [loop], [controller], ...), or a "
+                             "shipped one (robot/kit.toml, robot/megapi.toml)")
     parser.add_argument("--serial", metavar="ENDPOINT", help="override [servo].endpoint")
     parser.add_argument("--natnet", metavar="JSON",
                         help="override [mocap] address and ports with the 'natnet' object printed "

@@ -13,6 +13,7 @@ import json
 import sys
 from pathlib import Path
 
+from .. import scenarios
 from .._io import atomic_path, atomic_write, check_output_dir
 from ..errors import ConfigError, ResourceLimitError
 
@@ -29,7 +30,8 @@ def add_parser(subparsers) -> None:
     """
     parser = subparsers.add_parser("simulate", help="run one scenario (TOML) in closed loop",
                                    description=__doc__.splitlines()[0])
-    parser.add_argument("scenario", type=Path, help="scenario TOML file")
+    parser.add_argument("scenario", type=scenarios.resolve,
+                        help="scenario TOML file, or a shipped one (examples/step_y.toml, paper/...)")
     parser.add_argument("--out", type=Path, required=True, help="output directory (created)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="override run.duration_s (s)")
