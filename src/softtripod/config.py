@@ -1,11 +1,12 @@
 """Strict loading of dataclass configurations from TOML (or plain dicts), and writing them back.
 
 Every configuration object of the package (scenario parts, hardware configs, model files) is a
-dataclass. :func:`from_dict` builds one from a mapping and rejects unknown keys, wrong types and
+dataclass. :func:`load_config` reads one from a TOML file (scenarios, the reproduction manifest,
+robot files, the emulator's ``--config``); :func:`from_dict` builds one from a mapping and rejects unknown keys, wrong types and
 missing required keys with a :class:`~softtripod.errors.ConfigError` whose message names the full
 dotted key (``controller.gains.settling_time_s``). Value checks (ranges, positivity) belong in the
-dataclass's ``__post_init__``; raise ``ValueError`` there and :func:`from_dict` re-raises it as a
-``ConfigError`` naming the table.
+dataclass's ``__post_init__``; raise :class:`~softtripod.errors.ParameterError` there and
+:func:`from_dict` re-raises it as a ``ConfigError`` naming the table.
 """
 
 from __future__ import annotations
@@ -15,12 +16,12 @@ import math
 import tomllib
 import types
 from pathlib import Path
-from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
+from typing import Any, Callable, Literal, Union, get_args, get_origin, get_type_hints
 
 from ._io import atomic_write, read_text
 from .errors import ConfigError
 
-__all__ = ["from_dict", "to_dict", "load_toml", "dumps_toml", "save_toml"]
+__all__ = ["from_dict", "to_dict", "load_toml", "load_config", "dumps_toml", "save_toml"]
 
 
 def _join(path: str, key: str | int) -> str:
@@ -181,6 +182,39 @@ def load_toml(path: str | Path) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from exc
+
+
+def load_config(path: str | Path, build: type | Callable[[dict], Any], table: str | None = None):
+    """Read a TOML file and build its configuration; every error names the file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file.
+    build : dataclass type or callable(dict) -> object
+        A dataclass (built with :func:`from_dict`) or a function of the parsed file (for
+        configurations that need more than the dict, e.g. the file's directory).
+    table : str, optional
+        Build from this top-level table only (absent: an empty table), e.g. ``"servo"`` of a
+        robot file.
+
+    Raises
+    ------
+    ConfigError
+        ``"PATH: REASON"``: missing or unreadable file, invalid TOML, or a bad key (named with its
+        dotted path).
+    """
+    path = Path(path)
+    data = load_toml(path)
+    if table is not None:
+        data = data.get(table, {})
+    try:
+        if isinstance(build, type) and dataclasses.is_dataclass(build):
+            return from_dict(build, data, table or "")
+        return build(data)
+    except ConfigError as exc:
+        text = str(exc)
+        raise ConfigError(text if text.startswith(f"{path}:") else f"{path}: {text}") from exc
 
 
 def _toml_value(value: Any, path: str) -> str:

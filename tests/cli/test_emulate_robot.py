@@ -71,7 +71,8 @@ def _robot_file(tmp_path, emulated, safe_pose_deg, duration_s=None):
     if duration_s is not None:
         loop["duration_s"] = duration_s
     data = {"model": "synthetic", **tables, "loop": loop,
-            "reference": {"kind": "steps", "steps": [[0.3, 0.0, 29.7, 0.0]]},   # 3 mm below rest
+            "reference": {"kind": "step",   # 3 mm below rest
+                          "steps": [{"time_s": 0.3, "point_mm": [0.0, 29.7, 0.0]}]},
             "controller": {"kind": "pid", "settling_time_s": 0.6}}
     path = tmp_path / "robot.toml"
     path.write_text(dumps_toml(data))

@@ -29,7 +29,8 @@ def test_example_files_load_and_build(name):
     ctrl = build_controller(dict(cfg.controller), _load_model(cfg.model), cfg.loop.rate_hz)
     assert (ctrl.u_min, ctrl.u_max) == (U_MIN_RAD, U_MAX_RAD)
     # the set-points lie within a few mm of the rest point P0 ~ (0, 32.7, 0) mm
-    for _, *point in cfg.reference.steps:
+    assert cfg.reference.kind == "step" and cfg.reference.steps
+    for point in (step.point_mm for step in cfg.reference.steps):
         assert abs(point[1] - 32.7) < 5.0 and abs(point[0]) < 2.0 and abs(point[2]) < 2.0
     from_dict(NatNetClientConfig, dict(cfg.mocap), "mocap")
     from_dict(ServoConfig, dict(cfg.servo_model), "servo_model")
@@ -44,9 +45,13 @@ def test_relative_model_path_is_relative_to_the_file(tmp_path):
     ('[controller]\nkind = "pid"\n[loop]\nrate_hz = -1.0\n', "rate_hz"),
     ('[controller]\nkind = "pid"\n[loop]\npacing = "free"\n', "loop.pacing"),
     ('[controller]\nkind = "pid"\n[servo]\nbaud = 9600\n', "servo.baud"),
-    ('[controller]\nkind = "pid"\n[reference]\nkind = "steps"\n', "'steps'"),
-    ('[controller]\nkind = "pid"\n[reference]\nkind = "steps"\nsteps = [[2.0, 0, 0, 0], [1.0, 0, 0, 0]]\n',
-     "increasing"),
+    ('[controller]\nkind = "pid"\n[reference]\nkind = "step"\n', "'steps'"),
+    ('[controller]\nkind = "pid"\n[reference]\nkind = "step"\nsteps = [{ time_s = 2.0, point_mm = [0, 0, 0] }, '
+     '{ time_s = 1.0, point_mm = [0, 0, 0] }]\n', "increasing"),
+    # the robot files' former form: kind = "steps" with [t, x, y, z] rows
+    ('[controller]\nkind = "pid"\n[reference]\nkind = "steps"\n', r"'reference\.kind' must be one of"),
+    ('[controller]\nkind = "pid"\n[reference]\nkind = "step"\nsteps = [[1.0, 0, 33, 0]]\n',
+     r"steps\[0\]' must be a table"),
     ('[controller]\nrate = 1\n', "'kind'"),
     ('model = "paper"\n', "controller"),
     ('[controller]\nkind = "pid"\n[loop]\nduration_s = 0.0\n', "duration_s"),

@@ -24,7 +24,7 @@ def _config(emulated, tmp_path, protocol, controller, duration_s, **loop):
         "model": "synthetic", "controller": controller, **tables,
         "loop": {"duration_s": duration_s, "log_path": str(tmp_path / "log.csv"),
                  "status_interval_s": 0.0, **loop},
-        "reference": {"kind": "steps", "steps": [[0.3, *TARGET]]}})
+        "reference": {"kind": "step", "steps": [{"time_s": 0.3, "point_mm": TARGET}]}})
 
 
 @pytest.mark.timeout(60)

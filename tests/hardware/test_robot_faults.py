@@ -15,7 +15,7 @@ from softtripod.errors import HardwareTimeout
 from softtripod.hardware.config import LoopConfig, ReferenceConfig, RobotConfig, ServoDriverConfig
 from softtripod.hardware.emulated_robot import EmulatedRobot, build_emulated_plant
 from softtripod.hardware.replica import ServoReplica
-from softtripod.hardware.robot_loop import FAILED_STOPS, RobotLoop, build_reference, run_robot
+from softtripod.hardware.robot_loop import FAILED_STOPS, RobotLoop, run_robot
 from softtripod.hardware.servo_driver import SerialLinkError, ServoDriver
 from softtripod.hardware.servo_emulator import ServoBoardEmulator
 from softtripod.simulation.servo import ServoModel
@@ -36,7 +36,7 @@ class MuteBoard(ServoBoardEmulator):
 def _loop(tmp_path, controller, source, servo, status, **loop_kw):
     cfg = LoopConfig(log_path=str(tmp_path / "log.csv"), status_interval_s=0.0, **loop_kw)
     ref = ReferenceConfig(kind="constant", point_mm=(0.0, 32.0, 0.0))
-    return RobotLoop(controller, ServoDriver(servo), source, lambda P0: build_reference(ref, P0),
+    return RobotLoop(controller, ServoDriver(servo), source, ref.build,
                      cfg, ServoReplica(ServoModel()), status_stream=status)
 
 

@@ -11,9 +11,10 @@ from softtripod.hardware import robot_loop
 from softtripod.hardware.config import LoopConfig, ReferenceConfig, ServoDriverConfig
 from softtripod.hardware.replica import ServoReplica
 from softtripod.hardware.robot_log import read_robot_log
-from softtripod.hardware.robot_loop import RobotLoop, build_reference, timing_figures
+from softtripod.hardware.robot_loop import RobotLoop, timing_figures
 from softtripod.hardware.servo_driver import DriverState, ServoDriver
 from softtripod.model.angles import REST_SERVO_DEG
+from softtripod.simulation.reference_config import StepConfig
 from softtripod.simulation.servo import ServoModel
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(30)]
@@ -27,7 +28,7 @@ def _loop(tmp_path, controller, source, watchdog_s=0.25, replica=None, **loop_kw
     driver = ServoDriver(ServoDriverConfig(endpoint="loop://", watchdog_s=watchdog_s, max_step_deg=90))
     replica = replica or ServoReplica(ServoModel())
     ref = ReferenceConfig(kind="constant", point_mm=(0.0, 32.0, 0.0))
-    return RobotLoop(controller, driver, source, lambda P0: build_reference(ref, P0), cfg, replica)
+    return RobotLoop(controller, driver, source, ref.build, cfg, replica)
 
 
 def test_every_cycle_is_logged_with_increasing_times(tmp_path, scripted_mocap, recording_controller):
@@ -164,13 +165,13 @@ def test_timing_figures():
     assert np.isnan(timing_figures([], [])["rate_hz"])
 
 
-def test_build_reference_kinds():
+def test_the_reference_kinds_start_from_the_first_measured_P():
     P0 = np.array([1.0, 30.0, 2.0])
-    assert np.allclose(build_reference(ReferenceConfig(), P0).evaluate(5.0)[0], P0)
-    steps = build_reference(ReferenceConfig(kind="steps", steps=[(1.0, 0.0, 33.0, 0.0)]), P0)
+    assert np.allclose(ReferenceConfig().build(P0).evaluate(5.0)[0], P0)   # "hold"
+    steps = ReferenceConfig(kind="step", steps=[StepConfig(1.0, (0.0, 33.0, 0.0))]).build(P0)
     assert np.allclose(steps.evaluate(0.5)[0], P0) and np.allclose(steps.evaluate(1.5)[0], [0, 33, 0])
-    paper = build_reference(ReferenceConfig(kind="paper", offset_mm=(0.0, 30.0, 0.0)), P0)
-    assert paper.evaluate(0.0).shape == (3, 3)
+    paper = ReferenceConfig(kind="paper", offset_mm=(0.0, 30.0, 0.0)).build(P0)
+    assert np.allclose(paper.evaluate(0.0)[0], [0.0, 40.0, 0.0])   # offset + (0, 10 cos 0, 0)
 
 
 def test_link_budget():

@@ -1,7 +1,5 @@
 """Scenario files: the examples load and run; every kind of mistake names its dotted key."""
 
-import copy
-
 import numpy as np
 import pytest
 
@@ -43,7 +41,7 @@ def _error(mutate, match):
     (lambda d: d["sensor"].update(latency="5ms"), r"unknown key 'sensor\.latency'"),
     (lambda d: d["controller"].update(kind="lqr"), r"'controller\.kind' must be one of"),
     (lambda d: d["controller"].update(settling_time_s=0.0), r"controller"),
-    (lambda d: d["differentiator"].update(L="big"), r"differentiator\.L"),
+    (lambda d: d["controller"]["differentiator"].update(L="big"), r"controller\.differentiator\.L"),
     (lambda d: d["reference"].update(point_mm=[0, 0, 0]), r"point_mm.*does not apply"),
     (lambda d: d["reference"].update(kind="spiral"), r"'reference\.kind' must be one of"),
     (lambda d: d["reference"]["steps"][0].update(point_mm=[0, 1]), r"reference\.steps\[0\]\.point_mm"),
@@ -109,14 +107,14 @@ def test_run_scenario_short(tmp_path):
     np.testing.assert_allclose(result.reference[-1, 0], P0 + [0, -10, 0], atol=1e-9)
 
 
-def test_top_level_differentiator_conflicts():
+def test_the_differentiator_is_read_only_inside_the_controller():
     data = _data()
-    data["controller"]["differentiator"] = copy.deepcopy(data["differentiator"])
-    with pytest.raises(ConfigError, match="given twice"):
+    data["differentiator"] = data["controller"].pop("differentiator")
+    with pytest.raises(ConfigError, match=r"write its table as \[controller\.differentiator\]"):
         Scenario.from_dict(data, base_dir=EXAMPLES)
     data = _data()
-    data["controller"] = {"kind": "pid"}
-    with pytest.raises(ConfigError, match="does not apply to controller kind 'pid'"):
+    data["controller"]["kind"] = "pid"
+    with pytest.raises(ConfigError, match=r"controller\.differentiator"):
         Scenario.from_dict(data, base_dir=EXAMPLES)
 
 
@@ -131,7 +129,6 @@ def test_compiled_engine_gives_the_same_run():
     np.testing.assert_allclose(compiled.u_cmd, python.u_cmd, atol=1e-9)
     data["run"]["engine"] = "compiled"
     data["controller"] = {"kind": "pid"}
-    data.pop("differentiator")
     with pytest.raises(ConfigError, match="run.engine"):
         run_scenario(Scenario.from_dict(data, base_dir=EXAMPLES))
     data["run"]["engine"] = "jit"

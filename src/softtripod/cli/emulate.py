@@ -87,18 +87,10 @@ def _servo_table(path: str, protocol: str):
     """The ``[servo]`` table of the robot file ``path``; every error names the file."""
     import dataclasses
 
-    from ..config import from_dict, load_toml
-    from ..errors import ConfigError
+    from ..config import load_config
     from ..hardware.config import ServoDriverConfig
 
-    try:
-        table = load_toml(path).get("servo", {})
-        servo = from_dict(ServoDriverConfig, table, "servo")
-    except ConfigError as exc:
-        text = str(exc)
-        raise ConfigError(text if text.startswith(str(path)) else f"{path}: {text}") from exc
-    except OSError as exc:  # a directory, or no permission
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    servo = load_config(path, ServoDriverConfig, table="servo")
     return dataclasses.replace(servo, protocol=protocol)
 
 

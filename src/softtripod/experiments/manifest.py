@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import scenarios
-from ..config import from_dict, load_toml
+from ..config import from_dict, load_config
 from ..errors import ConfigError, ParameterError
 
 __all__ = ["EXPERIMENTS", "CONTROLLERS", "METRICS", "IdentificationSpec", "PIDTuningSpec", "ModeSpec",
@@ -251,15 +251,16 @@ def load_manifest(path: str | Path = DEFAULT_MANIFEST) -> Manifest:
         Missing file, invalid TOML, a bad key (named), or a scenario file that does not exist.
     """
     path = Path(path)
-    data = load_toml(path)
-    try:
+
+    def build(data: dict) -> Manifest:
         manifest = from_dict(Manifest, data)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from exc
-    manifest.base_dir = path.parent
-    for exp, spec in manifest.experiments.items():
-        if not manifest.path(spec.scenario).exists():
-            raise ConfigError(f"{path}: 'experiments.{exp}.scenario': no file {spec.scenario!r}")
-    if not manifest.path(manifest.identification.scenario).exists():
-        raise ConfigError(f"{path}: 'identification.scenario': no file {manifest.identification.scenario!r}")
-    return manifest
+        manifest.base_dir = path.parent
+        files = {f"experiments.{exp}.scenario": spec.scenario
+                 for exp, spec in manifest.experiments.items()}
+        files["identification.scenario"] = manifest.identification.scenario
+        for key, file in files.items():
+            if not manifest.path(file).exists():
+                raise ConfigError(f"'{key}': no file {file!r}")
+        return manifest
+
+    return load_config(path, build)

@@ -15,8 +15,9 @@ Tables (every key is checked strictly; an error names the dotted key)::
     [servo]          # ServoConfig (rad, rad/s, s)
     [sensor]         # MotionCaptureConfig (Hz, s, mm); seed defaults to run.seed
     [controller]     # kind = "proposed" | "proposed_no_compensation" | "pid" | "smc" | "adrc", ...
-    [differentiator] # optional, same as [controller.differentiator]
-    [reference]      # kind = "constant" | "step" | "paper"; relative = true adds P(0)
+    [controller.differentiator]   # the differentiator of P', P'' (read only here)
+    [reference]      # ReferenceConfig: kind = "hold" | "constant" | "step" | "paper"; relative =
+                     # true adds P0, the plant's rest under run.u0_rad
     [run]            # duration_s, control_rate_hz, dt_s, seed, u0_rad, u_feedback, engine
     [metrics]        # band_mm, transient_s, steady_window_s
 """
@@ -30,14 +31,14 @@ from typing import Any, Callable, Literal
 
 import numpy as np
 
-from ..config import from_dict, load_toml
+from ..config import from_dict, load_config
 from ..errors import ConfigError, ParameterError, SofttripodError
 from ..model.nominal import NominalModel
 from ..simulation.disturbances import AddedMass, Push
 from ..simulation.mocap import MotionCaptureConfig
 from ..simulation.nominal_plant import DEFAULT_EFFECTIVE_MASS_KG, NominalPlant, synthetic_model
 from ..simulation.record import RunResult
-from ..simulation.references import ConstantReference, PaperTrajectory, Reference, StepReference
+from ..simulation.reference_config import ReferenceConfig, StepConfig
 from ..simulation.runner import U_FEEDBACK_MODES, RunEstimate, estimate_run, run_closed_loop
 from ..simulation.servo import ServoConfig
 from ..simulation.uncertainty import UncertaintyConfig
@@ -123,91 +124,6 @@ class NominalPlantConfig:
         for name in ("internal_dt_s", "effective_mass_kg"):
             if not getattr(self, name) > 0:
                 raise ParameterError(f"'{name}' must be > 0; got {getattr(self, name)!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class StepConfig:
-    """One set-point of a step reference.
-
-    Parameters
-    ----------
-    time_s : float
-        When the set-point becomes active, s (>= 0).
-    point_mm : tuple of 3 floats
-        The set-point, mm.
-    """
-
-    time_s: float
-    point_mm: Vec3
-
-
-@dataclasses.dataclass(frozen=True)
-class ReferenceConfig:
-    """The [reference] table.
-
-    Parameters
-    ----------
-    kind : {"constant", "step", "paper"}
-        :class:`ConstantReference`, :class:`StepReference` or :class:`PaperTrajectory`.
-    relative : bool
-        Positions are offsets from the plant's initial P (its rest under run.u0_rad).
-    point_mm : tuple of 3 floats, optional
-        constant: the set-point, mm.
-    steps : list of StepConfig, optional
-        step: the set-points (``[[reference.steps]]`` with time_s and point_mm).
-    initial_mm : tuple of 3 floats, optional
-        step: the set-point before the first step, mm (default: relative ? (0, 0, 0) : first point).
-    smoothing_s : float
-        step: minimum-jerk transition time, s.
-    offset_mm, amplitude_mm, frequency_rad_s, phase_rad : tuple of 3 floats, optional
-        paper: the sinusoid's constants (defaults: the paper's).
-    start_s : float
-        paper: time origin of the sinusoid, s.
-    """
-
-    kind: Literal["constant", "step", "paper"]
-    relative: bool = False
-    point_mm: Vec3 | None = None
-    steps: list[StepConfig] | None = None
-    initial_mm: Vec3 | None = None
-    smoothing_s: float = 0.0
-    offset_mm: Vec3 | None = None
-    amplitude_mm: Vec3 | None = None
-    frequency_rad_s: Vec3 | None = None
-    phase_rad: Vec3 | None = None
-    start_s: float = 0.0
-
-    def __post_init__(self):
-        uses = {"constant": {"point_mm"}, "step": {"steps", "initial_mm", "smoothing_s"},
-                "paper": {"offset_mm", "amplitude_mm", "frequency_rad_s", "phase_rad", "start_s"}}
-        defaults = {"smoothing_s": 0.0, "start_s": 0.0}
-        for name in ("point_mm", "steps", "initial_mm", "smoothing_s", "offset_mm", "amplitude_mm",
-                     "frequency_rad_s", "phase_rad", "start_s"):
-            value = getattr(self, name)
-            if value is not None and value != defaults.get(name) and name not in uses[self.kind]:
-                raise ParameterError(f"'{name}' does not apply to kind = {self.kind!r}")
-        if self.kind == "constant" and self.point_mm is None:
-            raise ParameterError("kind = \"constant\" needs 'point_mm'")
-        if self.kind == "step" and not self.steps:
-            raise ParameterError("kind = \"step\" needs at least one [[reference.steps]]")
-        self.build(np.zeros(3))  # checks times and smoothing now
-
-    def build(self, P0) -> Reference:
-        """The Reference; ``P0`` (mm) is added to every position when ``relative``."""
-        origin = np.asarray(P0, float) if self.relative else np.zeros(3)
-        if self.kind == "constant":
-            return ConstantReference(np.asarray(self.point_mm) + origin)
-        if self.kind == "step":
-            initial = self.initial_mm
-            if initial is None and self.relative:
-                initial = (0.0, 0.0, 0.0)
-            return StepReference([(s.time_s, np.asarray(s.point_mm) + origin) for s in self.steps],
-                                 initial_mm=None if initial is None else np.asarray(initial) + origin,
-                                 smoothing_s=self.smoothing_s)
-        params = {k: getattr(self, k) for k in ("amplitude_mm", "frequency_rad_s", "phase_rad")
-                  if getattr(self, k) is not None}
-        offset = np.asarray(self.offset_mm if self.offset_mm is not None else (-10.0, 20.0, 10.0))
-        return PaperTrajectory(offset_mm=offset + origin, start_s=self.start_s, **params)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -310,8 +226,6 @@ class Scenario:
         Servo model.
     sensor : dict
         The [sensor] table (fields of MotionCaptureConfig).
-    differentiator : dict, optional
-        Shorthand for [controller.differentiator].
     metrics : MetricsConfig
         How metrics are computed.
     """
@@ -327,7 +241,6 @@ class Scenario:
     disturbance: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     servo: ServoConfig = dataclasses.field(default_factory=ServoConfig)
     sensor: dict[str, Any] = dataclasses.field(default_factory=dict)
-    differentiator: dict[str, Any] | None = None
     metrics: MetricsConfig = dataclasses.field(default_factory=MetricsConfig)
     base_dir: Path | None = dataclasses.field(default=None, init=False, repr=False)
 
@@ -341,6 +254,9 @@ class Scenario:
 
         Raises ``ConfigError`` naming the dotted key of any unknown key, wrong type or bad value.
         """
+        if isinstance(data, dict) and "differentiator" in data:
+            raise ConfigError("'differentiator' is read only inside the controller: write its "
+                              "table as [controller.differentiator]")
         if isinstance(data, dict) and isinstance(data.get("model"), dict):
             # parsed alone first: through the ModelConfig | str union an error (e.g. the renamed
             # 'model.drop_mm_per_rad', now lift_mm_per_rad) would not name its key
@@ -381,24 +297,16 @@ class Scenario:
         return self.run.control_rate_hz or self.sensor_config().rate_hz
 
     def controller_table(self) -> dict:
-        """The [controller] table with a top-level [differentiator] merged in.
+        """The [controller] table, its output range defaulting to the servo's range.
 
-        The output range the table does not set defaults to the servo's range (so that commands
-        never leave it and the integrators do not wind up). A command rate limit is not added by
-        default: the servo limits the arm's speed itself, and limiting the command as well at
-        the servo's speed slowed the step scenario's settling (0.5 s -> not settled in 2 s).
+        So commands never leave the range and the integrators do not wind up. A command rate
+        limit is not added by default: the servo limits the arm's speed itself, and limiting the
+        command as well at the servo's speed slowed the step scenario's settling (0.5 s -> not
+        settled in 2 s).
         """
         table = dict(self.controller)
         table.setdefault("u_min", self.servo.u_min)
         table.setdefault("u_max", self.servo.u_max)
-        if self.differentiator is not None:
-            if "differentiator" in table:
-                raise ConfigError("'differentiator' is given twice: as [differentiator] and as "
-                                  "[controller.differentiator]")
-            if table.get("kind") in ("pid", "adrc"):
-                raise ConfigError(f"'differentiator' does not apply to controller kind "
-                                  f"{table.get('kind')!r}")
-            table["differentiator"] = self.differentiator
         return table
 
     def build_controller(self, model: NominalModel | None = None):
@@ -466,12 +374,8 @@ def load_scenario(path: str | Path) -> Scenario:
         Missing file, invalid TOML, or a bad key (named with its dotted path).
     """
     path = Path(path)
-    data = load_toml(path)
-    data.setdefault("name", path.stem)
-    try:
-        return Scenario.from_dict(data, base_dir=path.parent)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from exc
+    return load_config(path, lambda data: Scenario.from_dict({"name": path.stem, **data},
+                                                             base_dir=path.parent))
 
 
 def estimate_scenario(scenario: Scenario, duration_s: float | None = None) -> RunEstimate:
@@ -524,7 +428,7 @@ def run_scenario(scenario: Scenario, progress: Callable[[float, float], None] | 
     plant = scenario.build_plant(model)
     controller = scenario.build_controller(model)
     u0 = np.asarray(scenario.run.u0_rad, float)
-    P0 = plant.reset(u0) if scenario.reference.relative else np.zeros(3)
+    P0 = plant.reset(u0) if scenario.reference.uses_initial_position else np.zeros(3)
     reference = scenario.reference.build(P0)
     run = scenario.run
     compiled = False

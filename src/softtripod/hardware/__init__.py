@@ -10,8 +10,8 @@
 """
 
 from .calibration import calibrate_robot, transform_toml
-from .config import (CalibrationConfig, LoopConfig, ReferenceConfig, RobotConfig, ServoDriverConfig,
-                     load_robot_config)
+from ..simulation.reference_config import ReferenceConfig
+from .config import CalibrationConfig, LoopConfig, RobotConfig, ServoDriverConfig, load_robot_config
 from .emulated_robot import EMULATED_REST_POSITION_MM, EmulatedRobot, build_emulated_plant
 from .protocols import (KIT_BAUDRATE, KIT_MAX_DEG, KIT_MIN_DEG, KIT_START_BYTE, MEGAPI_ACK,
                         MEGAPI_ACTION_RUN, MEGAPI_BAUDRATE, MEGAPI_DEFAULT_SLOTS,
@@ -19,8 +19,7 @@ from .protocols import (KIT_BAUDRATE, KIT_MAX_DEG, KIT_MIN_DEG, KIT_START_BYTE, 
                         KitProtocol, MegaPiDecoder, MegaPiProtocol, REST_BOARD_DEG, floor_deg)
 from .replica import ServoReplica
 from .robot_log import LOG_COLUMNS, RobotLog, read_robot_log
-from .robot_loop import (LoopSummary, RobotLoop, build_reference, check_link_budget, run_robot,
-                         timing_figures)
+from .robot_loop import LoopSummary, RobotLoop, check_link_budget, run_robot, timing_figures
 from .servo_driver import (DriverState, SerialLinkError, ServoDriver, board_from_rad, rad_from_board,
                            whole_board_from_rad)
 from .servo_emulator import ServoBoardEmulator
@@ -37,6 +36,6 @@ __all__ = [
     "whole_board_from_rad",
     "ServoBoardEmulator", "VirtualRobot", "EmulatedRobot", "build_emulated_plant",
     "EMULATED_REST_POSITION_MM", "ServoReplica", "RobotLog", "read_robot_log", "LOG_COLUMNS",
-    "RobotLoop", "LoopSummary", "run_robot", "build_reference", "timing_figures",
+    "RobotLoop", "LoopSummary", "run_robot", "timing_figures",
     "check_link_budget",
 ]

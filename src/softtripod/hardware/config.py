@@ -3,7 +3,8 @@
 A robot configuration file (``softtripod robot CONFIG.toml``) has the tables ``[servo]``
 (:class:`ServoDriverConfig`), ``[mocap]`` (the NatNet client's table, see
 :mod:`softtripod.hardware.natnet`), ``[loop]`` (:class:`LoopConfig`), ``[reference]``
-(:class:`ReferenceConfig`), ``[servo_model]`` (the replica servo model, a
+(:class:`~softtripod.simulation.reference_config.ReferenceConfig`, the scenario files' table; P0
+is the first measured P), ``[servo_model]`` (the replica servo model, a
 :class:`softtripod.simulation.servo.ServoConfig` table) and ``[controller]`` (a table for
 :func:`softtripod.control.factory.build_controller`), plus the top-level key ``model`` ("paper" or
 the path of a model TOML). Every error names the dotted key (:func:`softtripod.config.from_dict`).
@@ -26,13 +27,13 @@ import math
 from pathlib import Path
 from typing import Any, Literal
 
-from ..config import from_dict, load_toml
-from ..errors import ConfigError, ParameterError
+from ..config import load_config
+from ..errors import ParameterError
 from ..model.angles import _FLOOR_EPS_DEG, REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD
+from ..simulation.reference_config import ReferenceConfig
 from .protocols import KIT_MAX_DEG, KIT_MIN_DEG, MEGAPI_DEFAULT_SLOTS, KitProtocol, MegaPiProtocol
 
-__all__ = ["ServoDriverConfig", "LoopConfig", "ReferenceConfig", "CalibrationConfig", "RobotConfig",
-           "load_robot_config"]
+__all__ = ["ServoDriverConfig", "LoopConfig", "CalibrationConfig", "RobotConfig", "load_robot_config"]
 
 Triple = tuple[float, float, float]
 
@@ -218,45 +219,6 @@ class LoopConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class ReferenceConfig:
-    """The setpoint or trajectory the robot follows.
-
-    Parameters
-    ----------
-    kind : {"hold", "constant", "steps", "paper"}
-        "hold": stay at the first measured P. "constant": ``point_mm``. "steps": piecewise
-        constant ``steps`` (each ``[t_s, x_mm, y_mm, z_mm]``, before the first: the first measured
-        P). "paper": the paper's 3-D sinusoid (Section VII-B-5) about ``offset_mm``.
-    point_mm : three floats
-        Setpoint of "constant", mm (robot frame).
-    steps : list of [t_s, x_mm, y_mm, z_mm]
-        Switching times (s, from the loop's start, increasing) and points (mm) of "steps".
-    offset_mm : three floats or None
-        Centre of "paper" (None: the paper's own offset).
-    """
-
-    kind: Literal["hold", "constant", "steps", "paper"] = "hold"
-    point_mm: Triple = (0.0, 0.0, 0.0)
-    steps: list[tuple[float, float, float, float]] = dataclasses.field(default_factory=list)
-    offset_mm: Triple | None = None
-
-    def __post_init__(self):
-        owner = "ReferenceConfig"
-        if self.kind not in ("hold", "constant", "steps", "paper"):
-            raise ParameterError(f"The 'kind' parameter of {owner} must be 'hold', 'constant', "
-                                 f"'steps' or 'paper'; got {self.kind!r}")
-        _finite(self.point_mm, "point_mm", owner)
-        for row in self.steps:
-            _finite(row, "steps", owner)
-        times = [row[0] for row in self.steps]
-        if self.kind == "steps" and not self.steps:
-            raise ParameterError(f"The 'steps' parameter of {owner} must not be empty when kind = 'steps'")
-        if any(b <= a for a, b in zip(times, times[1:])) or any(t < 0 for t in times):
-            raise ParameterError(f"The 'steps' parameter of {owner} must have increasing times >= 0; "
-                                 f"got {times!r}")
-
-
-@dataclasses.dataclass(frozen=True)
 class CalibrationConfig:
     """Poses for fitting the capture -> robot transform (``softtripod robot --calibrate``).
 
@@ -317,7 +279,7 @@ class RobotConfig:
     loop : LoopConfig
         Pacing, watchdogs and logging.
     reference : ReferenceConfig
-        What to track.
+        What to track (the scenario files' ``[reference]`` table; P0 is the first measured P).
     servo_model : dict
         Table of :class:`softtripod.simulation.servo.ServoConfig` for the replica servo model that
         estimates the applied angles (empty: its defaults).
@@ -355,11 +317,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         Missing file, bad TOML, unknown key, wrong type or bad value (the message names the key).
     """
     path = Path(path)
-    data = load_toml(path)
-    try:
-        config = from_dict(RobotConfig, data)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from exc
+    config = load_config(path, RobotConfig)
     base = path.resolve().parent
     changes = {}
     if config.model not in ("paper", "synthetic") and not Path(config.model).is_absolute():

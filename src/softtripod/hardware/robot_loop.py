@@ -42,12 +42,12 @@ import numpy as np
 
 from ..config import from_dict
 from ..errors import ConfigError, HardwareTimeout
-from .config import ReferenceConfig, RobotConfig
+from .config import RobotConfig
 from .replica import ServoReplica
 from .robot_log import RobotLog, check_log_path
 from .servo_driver import SerialLinkError, ServoDriver
 
-__all__ = ["LoopSummary", "RobotLoop", "run_robot", "build_reference", "timing_figures",
+__all__ = ["LoopSummary", "RobotLoop", "run_robot", "timing_figures",
            "check_link_budget", "FAILED_STOPS", "UNANSWERED_WARNING"]
 
 #: How long the loop waits for the very first frame, s.
@@ -56,34 +56,6 @@ STARTUP_TIMEOUT_S = 3.0
 UNANSWERED_WARNING = 20
 #: Stop reasons after which the run counts as failed (the CLI exits 1).
 FAILED_STOPS = ("mocap_loss", "serial_link", "board_silent", "error")
-
-
-def build_reference(config: ReferenceConfig, P0_mm):
-    """The reference object of a ``[reference]`` table.
-
-    Parameters
-    ----------
-    config : ReferenceConfig
-        The table.
-    P0_mm : array_like, shape (3,)
-        First measured P, mm ("hold" stays there; "steps" starts there).
-
-    Returns
-    -------
-    softtripod.simulation.references.Reference
-    """
-    from ..simulation.references import ConstantReference, PaperTrajectory, StepReference
-
-    P0 = np.asarray(P0_mm, dtype=float)
-    if config.kind == "hold":
-        return ConstantReference(P0)
-    if config.kind == "constant":
-        return ConstantReference(config.point_mm)
-    if config.kind == "steps":
-        return StepReference([(row[0], row[1:]) for row in config.steps], initial_mm=P0)
-    if config.offset_mm is None:
-        return PaperTrajectory()
-    return PaperTrajectory(offset_mm=config.offset_mm)
 
 
 def timing_figures(periods_s, compute_s) -> dict[str, float]:
@@ -622,7 +594,7 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
         check_log_path(loop_cfg.log_path)  # before anything moves; creates nothing
     client = NatNetClient(mocap_cfg)
     loop = RobotLoop(controller, ServoDriver(config.servo), client,
-                     lambda P0: build_reference(config.reference, P0), loop_cfg, replica,
+                     config.reference.build, loop_cfg, replica,
                      status_stream=status_stream)
 
     def _on_signal(signum, _frame):
