@@ -4,9 +4,10 @@ After G. Zheng, "Control of a Silicone soft tripod robot via uncertainty compens
 mm, s, kg and rad throughout (degrees only at servo interfaces); see ``docs/design.md``.
 
 The flat namespace below re-exports the main names of every layer (``st.NominalModel``,
-``st.LevantDifferentiator``, ``st.CompensatingController``, ``st.FemTripodPlant``,
-``st.run_closed_loop``, ``st.reproduce``, ...). Layers are imported on first use, so that
-``import softtripod`` (and the command line) stays fast; the subpackages hold the full APIs.
+``st.synthetic_model``, ``st.LevantDifferentiator``, ``st.make_controller``,
+``st.FemTripodPlant``, ``st.run_closed_loop``, ``st.reproduce``, ...) and the subpackages that
+hold the full APIs (``st.control``, ``st.estimation``, ``st.simulation``, ``st.fem``, ...). Both
+are imported on first use, so that ``import softtripod`` (and the command line) stays fast.
 """
 
 import importlib
@@ -16,8 +17,13 @@ from .errors import *  # noqa: F401,F403
 
 __version__ = "0.1.0"
 
+#: Subpackages and modules reachable as attributes (imported on first access).
+_SUBPACKAGES = ("model", "estimation", "control", "identification", "fem", "simulation",
+               "experiments", "hardware", "viz", "cli", "scenarios", "config", "api")
+
 #: Public name -> module that defines it (imported on first access).
 _LAZY = {
+    **{name: f"softtripod.{name}" for name in _SUBPACKAGES},
     **{name: "softtripod.model" for name in (
         "NominalModel", "motor_positions", "zone_direction")},
     **{name: "softtripod.estimation" for name in (
@@ -26,11 +32,15 @@ _LAZY = {
         "UncertaintyEstimator", "estimate_uncertainty", "ExtendedStateObserver")},
     **{name: "softtripod.control" for name in (
         "Controller", "CompensatingController", "PIDController", "SlidingModeController",
-        "ADRCController", "build_controller", "check_gains", "gains_from_settling")},
+        "ADRCController", "build_controller", "check_gains", "gains_from_settling",
+        "ProposedConfig", "PIDConfig", "SMCConfig", "ADRCConfig")},
+    "make_controller": "softtripod.api",
     **{name: "softtripod.simulation" for name in (
         "Plant", "Push", "AddedMass", "NominalPlant", "ServoConfig", "ServoModel",
         "MotionCaptureConfig", "MotionCapture", "ConstantReference", "StepReference",
-        "PaperTrajectory", "UncertaintyConfig", "run_closed_loop", "RunResult")},
+        "PaperTrajectory", "UncertaintyConfig", "run_closed_loop", "RunResult", "synthetic_model")},
+    **{name: "softtripod.simulation.reference_config" for name in (
+        "ReferenceConfig", "StepConfig")},
     **{name: "softtripod.simulation.fem_plant" for name in (
         "FemTripodPlant", "FemPlantConfig")},
     "condense": "softtripod.fem.condensation",
@@ -40,14 +50,15 @@ _LAZY = {
         "Scenario", "load_scenario", "run_scenario", "reproduce")},
 }
 
-__all__ = list(errors.__all__) + sorted(_LAZY)
+__all__ = list(errors.__all__) + sorted(name for name in _LAZY if name not in _SUBPACKAGES)
 
 
 def __getattr__(name):
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'softtripod' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
+    imported = importlib.import_module(module)
+    value = imported if name in _SUBPACKAGES else getattr(imported, name)
     globals()[name] = value
     return value
 
