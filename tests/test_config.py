@@ -5,7 +5,7 @@ from typing import Literal
 
 import pytest
 
-from softtripod.config import dumps_toml, from_dict, load_toml, save_toml, to_dict
+from softtripod.config import dumps_toml, from_dict, load_config, load_toml, save_toml, to_dict
 from softtripod.errors import ConfigError
 
 
@@ -85,3 +85,35 @@ def test_broken_toml_names_the_file(tmp_path):
 def test_non_finite_values_are_not_written():
     with pytest.raises(ConfigError, match="x"):
         dumps_toml({"x": float("inf")})
+
+
+def test_load_config_builds_a_dataclass_and_names_the_file(tmp_path):
+    path = tmp_path / "ctrl.toml"
+    path.write_text('kind = "pid"\n[gains]\nsettling_time_s = 0.8\n')
+    assert load_config(path, Ctrl) == Ctrl(kind="pid", gains=Gains(settling_time_s=0.8))
+    path.write_text('kind = "pid"\n[gains]\nsettling_time_s = -1.0\n')
+    with pytest.raises(ConfigError, match=r"ctrl\.toml: invalid 'gains'.*settling_time_s"):
+        load_config(path, Ctrl)
+    with pytest.raises(ConfigError, match=r"absent\.toml: cannot read: no such file"):
+        load_config(tmp_path / "absent.toml", Ctrl)
+
+
+def test_load_config_reads_one_table_or_calls_a_builder(tmp_path):
+    path = tmp_path / "robot.toml"
+    path.write_text('[gains]\ndamping = 0.7\n[other]\nx = 1\n')
+    assert load_config(path, Gains, table="gains") == Gains(damping=0.7)
+    assert load_config(path, Gains, table="absent") == Gains()
+    with pytest.raises(ConfigError, match=r"robot\.toml: unknown key 'gains\.gain'"):
+        path.write_text('[gains]\ngain = 0.7\n')
+        load_config(path, Gains, table="gains")
+
+    def build(data):
+        if "other" not in data:
+            raise ConfigError("'other' is missing")
+        return data["other"]
+
+    path.write_text('[other]\nx = 1\n')
+    assert load_config(path, build) == {"x": 1}
+    path.write_text('[gains]\n')
+    with pytest.raises(ConfigError, match=r"^.*robot\.toml: 'other' is missing$"):
+        load_config(path, build)
