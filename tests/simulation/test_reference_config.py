@@ -74,3 +74,10 @@ def test_bad_tables_name_the_key(table, match):
 def test_direct_construction_checks_the_kind():
     with pytest.raises(ParameterError, match="'kind' must be one of"):
         ReferenceConfig(kind="spiral")
+
+
+def test_arrays_are_accepted_when_built_from_python():
+    config = ReferenceConfig(kind="constant", point_mm=np.array([0.0, 1.0, 0.0]))
+    np.testing.assert_allclose(config.build(P0).evaluate(0.0)[0], [0.0, 1.0, 0.0])
+    with pytest.raises(ParameterError, match="'offset_mm' does not apply to kind = 'constant'"):
+        ReferenceConfig(kind="constant", point_mm=(0.0, 1.0, 0.0), offset_mm=np.zeros(3))

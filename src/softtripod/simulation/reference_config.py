@@ -100,14 +100,19 @@ class ReferenceConfig:
             raise ParameterError(f"'kind' must be one of {', '.join(map(repr, REFERENCE_KINDS))}; "
                                  f"got {self.kind!r}")
         for name in ("point_mm", "steps", "initial_mm", "smoothing_s", *REFERENCE_KINDS["paper"]):
-            value = getattr(self, name)
-            if value not in (None, [], _DEFAULTS.get(name)) and name not in REFERENCE_KINDS[self.kind]:
+            if name not in REFERENCE_KINDS[self.kind] and not self._unset(name):
                 raise ParameterError(f"'{name}' does not apply to kind = {self.kind!r}")
         if self.kind == "constant" and self.point_mm is None:
             raise ParameterError("kind = \"constant\" needs 'point_mm'")
         if self.kind == "step" and not self.steps:
             raise ParameterError("kind = \"step\" needs at least one entry in 'steps'")
         self.build(np.zeros(3))  # checks times and smoothing now
+
+    def _unset(self, name: str) -> bool:
+        value = getattr(self, name)
+        if name in _DEFAULTS:
+            return value == _DEFAULTS[name]
+        return value is None or (name == "steps" and len(value) == 0)
 
     def build(self, P0_mm) -> Reference:
         """The Reference, given the initial position.
