@@ -139,7 +139,8 @@ def atomic_write(path: str | Path, mode: str = "w", newline: str | None = None) 
         As :func:`atomic_path`.
     """
     if mode not in ("w", "wb"):
-        raise ParameterError(f"The 'mode' parameter of atomic_write must be 'w' or 'wb'; got {mode!r}")
+        raise ParameterError("The 'mode' parameter of atomic_write must be 'w' or 'wb'; got "
+                             f"{mode!r}")
     with atomic_path(path) as tmp:
         # "x": never write through a name that appeared meanwhile (e.g. a symlink planted there)
         kwargs = {} if mode == "wb" else {"encoding": "utf-8", "newline": newline}

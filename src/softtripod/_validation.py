@@ -52,7 +52,8 @@ def _real(value: Any, name: str, owner: str) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError) as exc:
-        raise ParameterError(f"The '{name}' parameter of {owner} must be a number; got {value!r}") from exc
+        raise ParameterError(f"The '{name}' parameter of {owner} must be a number; got "
+                             f"{value!r}") from exc
     if not math.isfinite(x):
         raise NonFiniteError(f"The '{name}' parameter of {owner} must be finite; got {value!r}")
     return x

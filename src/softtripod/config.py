@@ -2,9 +2,10 @@
 
 Every configuration object of the package (scenario parts, hardware configs, model files) is a
 dataclass. :func:`load_config` reads one from a TOML file (scenarios, the reproduction manifest,
-robot files, the emulator's ``--config``); :func:`from_dict` builds one from a mapping and rejects unknown keys, wrong types and
-missing required keys with a :class:`~softtripod.errors.ConfigError` whose message names the full
-dotted key (``controller.gains.settling_time_s``). Value checks (ranges, positivity) belong in the
+robot files, the emulator's ``--config``); :func:`from_dict` builds one from a mapping and rejects
+unknown keys, wrong types and missing required keys with a
+:class:`~softtripod.errors.ConfigError` whose message names the full dotted key
+(``controller.gains.settling_time_s``). Value checks (ranges, positivity) belong in the
 dataclass's ``__post_init__``; raise :class:`~softtripod.errors.ParameterError` there and
 :func:`from_dict` re-raises it as a ``ConfigError`` naming the table.
 """

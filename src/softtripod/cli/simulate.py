@@ -31,7 +31,7 @@ def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("simulate", help="run one scenario (TOML) in closed loop",
                                    description=__doc__.splitlines()[0])
     parser.add_argument("scenario", type=scenarios.resolve,
-                        help="scenario TOML file, or a shipped one (examples/step_y.toml, paper/...)")
+                        help="scenario TOML file, or a shipped one (examples/step_y.toml, ...)")
     parser.add_argument("--out", type=Path, required=True, help="output directory (created)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="override run.duration_s (s)")

@@ -30,7 +30,7 @@ CONTROLLERS = ("proposed", "proposed_no_compensation", "pid", "adrc", "smc", "pr
 METRICS = ("settling_time_s", "overshoot_mm", "rms_error_mm", "max_error_mm", "recovery_time_s",
            "steady_state_error_mm", "saturated_fraction")
 
-#: The manifest shipped with the package's scenarios (package data, see :mod:`softtripod.scenarios`).
+#: The manifest shipped with the package (package data, :mod:`softtripod.scenarios`).
 DEFAULT_MANIFEST = scenarios.ROOT / "paper" / "reproduce.toml"
 
 
@@ -69,11 +69,14 @@ class IdentificationSpec:
 
         for name in (self.excitation, *self.compare_excitations):
             if name not in EXCITATIONS:
-                raise ParameterError(f"'excitation' must be one of {', '.join(EXCITATIONS)}; got {name!r}")
+                raise ParameterError(f"'excitation' must be one of {', '.join(EXCITATIONS)}; got "
+                                     f"{name!r}")
         if self.method not in DERIVATIVE_METHODS:
-            raise ParameterError(f"'method' must be one of {', '.join(DERIVATIVE_METHODS)}; got {self.method!r}")
+            raise ParameterError(f"'method' must be one of {', '.join(DERIVATIVE_METHODS)}; got "
+                                 f"{self.method!r}")
         if self.controller_model not in ("identified", "paper", "fem-condensed"):
-            raise ParameterError("'controller_model' must be one of 'identified', 'paper', 'fem-condensed'; "
+            raise ParameterError("'controller_model' must be one of 'identified', 'paper', "
+                                 "'fem-condensed'; "
                                  f"got {self.controller_model!r}")
 
 
@@ -97,9 +100,11 @@ class PIDTuningSpec:
 
     def __post_init__(self):
         if self.experiment not in EXPERIMENTS:
-            raise ParameterError(f"'experiment' must be one of {', '.join(EXPERIMENTS)}; got {self.experiment!r}")
+            raise ParameterError(f"'experiment' must be one of {', '.join(EXPERIMENTS)}; got "
+                                 f"{self.experiment!r}")
         if not self.initial_settling_time_s > 0:
-            raise ParameterError(f"'initial_settling_time_s' must be > 0; got {self.initial_settling_time_s!r}")
+            raise ParameterError("'initial_settling_time_s' must be > 0; got "
+                                 f"{self.initial_settling_time_s!r}")
         if self.max_evaluations < 4:
             raise ParameterError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
 
@@ -131,7 +136,8 @@ class ModeSpec:
     def __post_init__(self):
         for key in (*self.durations_s, *self.controllers):
             if key not in EXPERIMENTS:
-                raise ParameterError(f"unknown experiment {key!r} (allowed: {', '.join(EXPERIMENTS)})")
+                raise ParameterError(f"unknown experiment {key!r} (allowed: "
+                                     f"{', '.join(EXPERIMENTS)})")
         for key, value in self.durations_s.items():
             if not value > 0:
                 raise ParameterError(f"'durations_s.{key}' must be > 0; got {value!r}")
@@ -140,7 +146,8 @@ class ModeSpec:
             if bad:
                 raise ParameterError(f"'controllers.{key}' names unknown controller {bad[0]!r}")
         if self.excitation_duration_s is not None and not self.excitation_duration_s > 0:
-            raise ParameterError(f"'excitation_duration_s' must be > 0; got {self.excitation_duration_s!r}")
+            raise ParameterError("'excitation_duration_s' must be > 0; got "
+                                 f"{self.excitation_duration_s!r}")
         if self.max_evaluations is not None and self.max_evaluations < 4:
             raise ParameterError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
 
@@ -204,7 +211,8 @@ class Manifest:
     def __post_init__(self):
         unknown = sorted(set(self.experiments) - set(EXPERIMENTS))
         if unknown:
-            raise ParameterError(f"unknown experiment {unknown[0]!r} (allowed: {', '.join(EXPERIMENTS)})")
+            raise ParameterError(f"unknown experiment {unknown[0]!r} (allowed: "
+                                 f"{', '.join(EXPERIMENTS)})")
         missing = [e for e in EXPERIMENTS if e not in self.experiments]
         if missing:
             raise ParameterError(f"missing experiment {missing[0]!r}")
@@ -212,11 +220,13 @@ class Manifest:
         for exp, spec in self.experiments.items():
             for name in spec.controllers:
                 if name not in names:
-                    raise ParameterError(f"experiments.{exp} uses controller {name!r}, which has no "
+                    raise ParameterError(f"experiments.{exp} uses controller {name!r}, which has "
+                                         "no "
                                          f"[controllers.{name}] table")
         for name, table in self.controllers.items():
             if name not in CONTROLLERS:
-                raise ParameterError(f"unknown controller {name!r} (allowed: {', '.join(CONTROLLERS)})")
+                raise ParameterError(f"unknown controller {name!r} (allowed: "
+                                     f"{', '.join(CONTROLLERS)})")
             if not isinstance(table, dict) or "kind" not in table:
                 raise ParameterError(f"[controllers.{name}] needs a 'kind'")
         if "pid" in names and self.controllers["pid"].get("kind") != "pid":

@@ -114,10 +114,12 @@ def tune_pid(cost: Callable[[dict], float], initial_gains: dict, max_evaluations
     try:
         start = np.array([float(np.mean(initial_gains[k])) for k in ("Kp", "Ki", "Kd")])
     except (KeyError, TypeError, ValueError) as exc:
-        raise ParameterError(f"The 'initial_gains' parameter of {owner} must hold Kp, Ki and Kd > 0; "
+        raise ParameterError(f"The 'initial_gains' parameter of {owner} must hold Kp, Ki and Kd > "
+                             "0; "
                              f"got {initial_gains!r}") from exc
     if not (np.all(np.isfinite(start)) and np.all(start > 0)):
-        raise ParameterError(f"The 'initial_gains' parameter of {owner} must hold Kp, Ki and Kd > 0; "
+        raise ParameterError(f"The 'initial_gains' parameter of {owner} must hold Kp, Ki and Kd > "
+                             "0; "
                              f"got {initial_gains!r}")
     x0 = np.log(start)
     history: list = []

@@ -87,7 +87,8 @@ def render_markdown(blocks, base: Path | None = None) -> str:
         elif kind == "img":
             out.append(f"![{block[2]}]({_relative(Path(block[1]), base)})\n\n*{block[2]}*")
         else:
-            raise ParameterError(f"The 'blocks' parameter of render_markdown has an unknown block kind {kind!r}")
+            raise ParameterError("The 'blocks' parameter of render_markdown has an unknown block "
+                                 f"kind {kind!r}")
     return "\n\n".join(out) + "\n"
 
 
@@ -137,7 +138,8 @@ def render_html(blocks, title: str, base: Path | None = None) -> str:
             body.append(f'<figure><img src="{src}" alt="{esc(block[2])}">'
                         f"<figcaption>{esc(block[2])}</figcaption></figure>")
         else:
-            raise ParameterError(f"The 'blocks' parameter of render_html has an unknown block kind {kind!r}")
+            raise ParameterError("The 'blocks' parameter of render_html has an unknown block kind "
+                                 f"{kind!r}")
     style = ("body{font-family:sans-serif;max-width:72em;margin:2em auto;padding:0 1em}"
              "table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #bbb;padding:2px 6px;"
              "text-align:right}th{background:#eee}img{max-width:100%}pre{background:#f5f5f5;padding:0.5em}")

@@ -74,7 +74,8 @@ class ModelConfig:
     def __post_init__(self):
         given = [k for k in _SYNTHETIC_KEYS if getattr(self, k) is not None]
         if given and self.source != "synthetic":
-            raise ParameterError(f"'{given[0]}' applies only to source = \"synthetic\"; got source = "
+            raise ParameterError(f"'{given[0]}' applies only to source = \"synthetic\"; got source "
+                                 "= "
                                  f"{self.source!r}")
 
     def build(self, base_dir: Path | None, path: str = "model") -> NominalModel:
@@ -169,7 +170,8 @@ class RunConfig:
         if self.seed < 0:
             raise ParameterError(f"'seed' must be >= 0; got {self.seed!r}")
         if self.u_feedback not in U_FEEDBACK_MODES:
-            raise ParameterError(f"'u_feedback' must be one of {U_FEEDBACK_MODES}; got {self.u_feedback!r}")
+            raise ParameterError(f"'u_feedback' must be one of {U_FEEDBACK_MODES}; got "
+                                 f"{self.u_feedback!r}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -100,7 +100,8 @@ class TripodGeometry:
         check_nonnegative(self.marker_height_mm, "marker_height_mm", owner)
         check_nonnegative(self.servo_inset_mm, "servo_inset_mm", owner)
         if not self.servo_inset_mm < self.servo_radius_mm:
-            raise ParameterError(f"The 'servo_inset_mm' parameter of {owner} must be < servo_radius_mm "
+            raise ParameterError(f"The 'servo_inset_mm' parameter of {owner} must be < "
+                                 "servo_radius_mm "
                                  f"({self.servo_radius_mm!r}); got {self.servo_inset_mm!r}")
         if not (math.isfinite(self.rest_angle_rad) and abs(self.rest_angle_rad) < math.pi):
             raise ParameterError(f"The 'rest_angle_rad' parameter of {owner} must be finite, in "
@@ -112,10 +113,13 @@ class TripodGeometry:
             check_positive(s, f"clamp_size_mm[{i}]", owner)
         if not self.hole_radius_mm < self.top_piece_radius_mm < self.hub_radius_mm:
             raise ParameterError(f"The 'top_piece_radius_mm' parameter of {owner} must lie between "
-                                 f"hole_radius_mm and hub_radius_mm; got {self.top_piece_radius_mm!r}")
+                                 "hole_radius_mm and hub_radius_mm; got "
+                                 f"{self.top_piece_radius_mm!r}")
         if not self.hub_radius_mm < self.clamp_inner_radius_mm < self.arm_tip_radius_mm:
-            raise ParameterError(f"The clamp box of {owner} must cut the arm tip (clamp inner radius "
-                                 f"{self.clamp_inner_radius_mm:.3g} mm must lie between the hub radius "
+            raise ParameterError(f"The clamp box of {owner} must cut the arm tip (clamp inner "
+                                 "radius "
+                                 f"{self.clamp_inner_radius_mm:.3g} mm must lie between the hub "
+                                 "radius "
                                  f"and arm_tip_radius_mm {self.arm_tip_radius_mm!r})")
         if self.arm_width_mm >= 2.0 * self.arm_tip_radius_mm:
             raise ParameterError(f"The 'arm_width_mm' parameter of {owner} must be < "

@@ -156,7 +156,8 @@ class _ImplicitScheme(abc.ABC):
         self.newton_matrix = newton_matrix
         self.rotate_factorization = bool(rotate_factorization)
         if linear_solver not in ("auto", "banded", "superlu"):
-            raise ParameterError(f"The 'linear_solver' parameter of {owner} must be 'auto', 'banded' "
+            raise ParameterError(f"The 'linear_solver' parameter of {owner} must be 'auto', "
+                                 "'banded' "
                                  f"or 'superlu'; got {linear_solver!r}")
         if linear_solver == "auto":
             linear_solver = "superlu" if newton_matrix == "exact" else "banded"

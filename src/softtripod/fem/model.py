@@ -107,7 +107,8 @@ class FemModel:
                                      f"got {type(mesh).__name__}")
         material = Corotational() if material is None else material
         if not isinstance(material, Material):
-            raise ParameterTypeError(f"The 'material' parameter of {owner} must be a Corotational or "
+            raise ParameterTypeError(f"The 'material' parameter of {owner} must be a Corotational "
+                                     "or "
                                      f"NeoHookean; got {type(material).__name__}")
         self.mesh = mesh
         self.material = material

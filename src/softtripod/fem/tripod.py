@@ -448,7 +448,8 @@ class Tripod:
             Node indices; at least the 4 nearest free nodes when the disc holds fewer.
         """
         if leg not in (1, 2, 3):
-            raise ParameterError(f"The 'leg' parameter of Tripod.leg_region must be 1, 2 or 3; got {leg!r}")
+            raise ParameterError("The 'leg' parameter of Tripod.leg_region must be 1, 2 or 3; got "
+                                 f"{leg!r}")
         check_in_range(position, "position", "Tripod.leg_region", 0.0, 1.0)
         check_positive(radius_mm, "radius_mm", "Tripod.leg_region")
         centre = self.geometry.leg_point(leg - 1, position)

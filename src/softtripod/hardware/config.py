@@ -33,7 +33,8 @@ from ..model.angles import _FLOOR_EPS_DEG, REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD
 from ..simulation.reference_config import ReferenceConfig
 from .protocols import KIT_MAX_DEG, KIT_MIN_DEG, MEGAPI_DEFAULT_SLOTS, KitProtocol, MegaPiProtocol
 
-__all__ = ["ServoDriverConfig", "LoopConfig", "CalibrationConfig", "RobotConfig", "load_robot_config"]
+__all__ = ["ServoDriverConfig", "LoopConfig", "CalibrationConfig", "RobotConfig",
+           "load_robot_config"]
 
 Triple = tuple[float, float, float]
 
@@ -41,7 +42,8 @@ Triple = tuple[float, float, float]
 def _finite(values, name: str, owner: str) -> None:
     for v in values:
         if not math.isfinite(v):
-            raise ParameterError(f"The '{name}' parameter of {owner} must be finite; got {values!r}")
+            raise ParameterError(f"The '{name}' parameter of {owner} must be finite; got "
+                                 f"{values!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,18 +112,21 @@ class ServoDriverConfig:
         owner = "ServoDriverConfig"
         if isinstance(self.max_unanswered, bool) or not isinstance(self.max_unanswered, int) \
                 or self.max_unanswered < 0:
-            raise ParameterError(f"The 'max_unanswered' parameter of {owner} must be an integer >= 0; "
+            raise ParameterError(f"The 'max_unanswered' parameter of {owner} must be an integer >= "
+                                 "0; "
                                  f"got {self.max_unanswered!r}")
         if self.protocol not in ("kit", "megapi"):
             raise ParameterError(f"The 'protocol' parameter of {owner} must be 'kit' or 'megapi'; "
                                  f"got {self.protocol!r}")
         if self.baudrate <= 0:
-            raise ParameterError(f"The 'baudrate' parameter of {owner} must be > 0; got {self.baudrate!r}")
+            raise ParameterError(f"The 'baudrate' parameter of {owner} must be > 0; got "
+                                 f"{self.baudrate!r}")
         _finite(self.offset_deg, "offset_deg", owner)
         _finite(self.limits_deg, "limits_deg", owner)
         _finite(self.safe_pose_deg, "safe_pose_deg", owner)
         if any(s not in (1, -1) for s in self.sign):
-            raise ParameterError(f"The 'sign' parameter of {owner} must hold +1 or -1; got {self.sign!r}")
+            raise ParameterError(f"The 'sign' parameter of {owner} must hold +1 or -1; got "
+                                 f"{self.sign!r}")
         low, high = self.limits_deg
         if not low < high:
             raise ParameterError(f"The 'limits_deg' parameter of {owner} must be (min, max) with "
@@ -136,7 +141,8 @@ class ServoDriverConfig:
         for name in ("watchdog_s", "ramp_period_s", "write_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise ParameterError(f"The '{name}' parameter of {owner} must be > 0; got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be > 0; got "
+                                     f"{value!r}")
         MegaPiProtocol(slots=self.slots)  # validates the slots even when the kit is used
         proto = self.board_protocol()
         for i in range(3):
@@ -145,8 +151,10 @@ class ServoDriverConfig:
                 board = math.floor(self.offset_deg[i] + self.sign[i] * u + _FLOOR_EPS_DEG)
                 if not proto.min_deg <= board <= proto.max_deg:
                     raise ParameterError(
-                            f"The 'limits_deg' parameter of {owner} must map inside the board's range "
-                            f"[{proto.min_deg}, {proto.max_deg}] degrees; servo {i + 1} reaches {board:g}")
+                            f"The 'limits_deg' parameter of {owner} must map inside the board's "
+                            "range "
+                            f"[{proto.min_deg}, {proto.max_deg}] degrees; servo {i + 1} reaches "
+                            f"{board:g}")
 
     def board_protocol(self) -> KitProtocol | MegaPiProtocol:
         """The protocol object (encoder) this configuration describes."""
@@ -209,13 +217,16 @@ class LoopConfig:
         for name in ("rate_hz", "mocap_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise ParameterError(f"The '{name}' parameter of {owner} must be > 0; got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be > 0; got "
+                                     f"{value!r}")
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ParameterError(f"The 'duration_s' parameter of {owner} must be > 0; got {self.duration_s!r}")
+            raise ParameterError(f"The 'duration_s' parameter of {owner} must be > 0; got "
+                                 f"{self.duration_s!r}")
         for name in ("give_up_s", "command_latency_s", "capture_latency_s", "status_interval_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
-                raise ParameterError(f"The '{name}' parameter of {owner} must be >= 0; got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be >= 0; got "
+                                     f"{value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -247,15 +258,18 @@ class CalibrationConfig:
     def __post_init__(self):
         owner = "CalibrationConfig"
         if len(self.poses_deg) < 3 or len(self.poses_deg) != len(self.points_mm):
-            raise ParameterError(f"The 'poses_deg' and 'points_mm' parameters of {owner} must list the "
+            raise ParameterError(f"The 'poses_deg' and 'points_mm' parameters of {owner} must list "
+                                 "the "
                                  f"same number (>= 3) of poses; got {len(self.poses_deg)} and "
                                  f"{len(self.points_mm)}")
         for row in [*self.poses_deg, *self.points_mm]:
             _finite(row, "poses_deg/points_mm", owner)
         if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
-            raise ParameterError(f"The 'settle_s' parameter of {owner} must be >= 0; got {self.settle_s!r}")
+            raise ParameterError(f"The 'settle_s' parameter of {owner} must be >= 0; got "
+                                 f"{self.settle_s!r}")
         if self.samples < 1:
-            raise ParameterError(f"The 'samples' parameter of {owner} must be >= 1; got {self.samples!r}")
+            raise ParameterError(f"The 'samples' parameter of {owner} must be >= 1; got "
+                                 f"{self.samples!r}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -64,7 +64,8 @@ def build_emulated_plant(kind: str = "nominal", mismatch: bool = True):
 
         plant = build_reduced_plant({}, ())
         return plant, plant.config.internal_dt_s
-    raise ParameterError(f"The 'kind' parameter of build_emulated_plant must be 'nominal', 'fem' or 'reduced'; "
+    raise ParameterError("The 'kind' parameter of build_emulated_plant must be 'nominal', 'fem' "
+                         "or 'reduced'; "
                          f"got {kind!r}")
 
 
@@ -145,7 +146,8 @@ class EmulatedRobot:
             return self
         servo = self.servo or ServoDriverConfig()
         if not isinstance(servo, ServoDriverConfig):
-            raise ParameterTypeError("The 'servo' parameter of EmulatedRobot must be a ServoDriverConfig; "
+            raise ParameterTypeError("The 'servo' parameter of EmulatedRobot must be a "
+                                     "ServoDriverConfig; "
                                      f"got {type(servo).__name__}")
         model = self.servo_model or ServoModel(ServoConfig(resolution_rad=0.0))
         self.robot = VirtualRobot(self.plant, model, offset_deg=servo.offset_deg, sign=servo.sign,

@@ -106,8 +106,10 @@ class KitProtocol:
 
     def __post_init__(self):
         if not (0 <= self.min_deg < self.max_deg <= 254):
-            raise ParameterError("The 'min_deg' and 'max_deg' parameters of KitProtocol must satisfy "
-                                 f"0 <= min_deg < max_deg <= 254; got {self.min_deg}, {self.max_deg}")
+            raise ParameterError("The 'min_deg' and 'max_deg' parameters of KitProtocol must "
+                                 "satisfy "
+                                 f"0 <= min_deg < max_deg <= 254; got {self.min_deg}, "
+                                 f"{self.max_deg}")
 
     def clamp(self, angles_deg) -> np.ndarray:
         """Whole board degrees the sketch would apply: floored, then clamped to [min_deg, max_deg]."""
@@ -211,14 +213,17 @@ class MegaPiProtocol:
     def __post_init__(self):
         slots = tuple(tuple(int(v) for v in s) for s in self.slots)
         if len(slots) != 3 or any(len(s) != 2 for s in slots):
-            raise ParameterError("The 'slots' parameter of MegaPiProtocol must be three (port, slot) "
+            raise ParameterError("The 'slots' parameter of MegaPiProtocol must be three (port, "
+                                 "slot) "
                                  f"pairs; got {self.slots!r}")
         for port, slot in slots:
             if not (1 <= port <= 16 and slot in (1, 2)):
-                raise ParameterError("The 'slots' parameter of MegaPiProtocol must hold ports 1..16 and "
+                raise ParameterError("The 'slots' parameter of MegaPiProtocol must hold ports "
+                                     "1..16 and "
                                      f"slots 1 or 2; got {self.slots!r}")
         if len(set(slots)) != 3:
-            raise ParameterError(f"The 'slots' parameter of MegaPiProtocol must be distinct; got {self.slots!r}")
+            raise ParameterError("The 'slots' parameter of MegaPiProtocol must be distinct; got "
+                                 f"{self.slots!r}")
         object.__setattr__(self, "slots", slots)
 
     def clamp(self, angles_deg) -> np.ndarray:

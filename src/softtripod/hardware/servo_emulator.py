@@ -93,7 +93,8 @@ class ServoBoardEmulator:
             return self
         spec = self.endpoint_spec
         if not isinstance(self.protocol, (KitProtocol, MegaPiProtocol)):
-            raise ParameterTypeError("The 'protocol' parameter of ServoBoardEmulator must be a KitProtocol "
+            raise ParameterTypeError("The 'protocol' parameter of ServoBoardEmulator must be a "
+                                     "KitProtocol "
                                      f"or a MegaPiProtocol; got {self.protocol!r}")
         self._decoder = self.protocol.decoder(self.initial_deg)
         self._stop.clear()
@@ -121,7 +122,8 @@ class ServoBoardEmulator:
             self._endpoint = f"socket://127.0.0.1:{server.getsockname()[1]}"
             target = self._serve_socket
         else:
-            raise ParameterError("The 'endpoint' parameter of ServoBoardEmulator must be 'pty' or a "
+            raise ParameterError("The 'endpoint' parameter of ServoBoardEmulator must be 'pty' or "
+                                 "a "
                                  f"TCP port 0..65535; got {spec!r}")
         self._thread = threading.Thread(target=target, name="servo-board-emulator", daemon=True)
         self._thread.start()

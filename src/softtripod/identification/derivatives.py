@@ -68,7 +68,8 @@ def savgol_derivatives(t, P, window_s: float = 0.15, polyorder: int = 3) -> np.n
     P = as_array(P, "P", owner, (t.size, None))
     check_positive(window_s, "window_s", owner)
     if not isinstance(polyorder, int) or polyorder < 2:
-        raise ParameterError(f"The 'polyorder' parameter of {owner} must be an integer >= 2; got {polyorder!r}")
+        raise ParameterError(f"The 'polyorder' parameter of {owner} must be an integer >= 2; got "
+                             f"{polyorder!r}")
     dt = float(np.median(np.diff(t)))
     uniform = np.allclose(np.diff(t), dt, rtol=1e-6, atol=1e-9)
     grid = t if uniform else np.arange(t[0], t[-1] + 0.5 * dt, dt)
@@ -78,7 +79,8 @@ def savgol_derivatives(t, P, window_s: float = 0.15, polyorder: int = 3) -> np.n
     if window > grid.size:
         window = grid.size if grid.size % 2 else grid.size - 1
     if window <= polyorder:
-        raise ParameterError(f"The record given to {owner} is too short for a window of degree {polyorder}; "
+        raise ParameterError(f"The record given to {owner} is too short for a window of degree "
+                             f"{polyorder}; "
                              f"got {grid.size} samples")
     out = np.empty((grid.size, 3, Y.shape[1]))
     for order in range(3):
@@ -121,7 +123,8 @@ def estimate_derivatives(t, P, method: str = "homd", differentiator: dict | None
     # Keys that could only be ignored are refused: silently overriding them would hide a mistake.
     given_order = table.pop("order", 2)
     if isinstance(given_order, bool) or given_order != 2:
-        raise ParameterError(f"The 'differentiator' parameter of {owner} must have order = 2 (P'' is "
+        raise ParameterError(f"The 'differentiator' parameter of {owner} must have order = 2 (P'' "
+                             "is "
                              f"needed); got order = {given_order!r}")
     given_method = table.pop("method", method)
     if given_method != method:
@@ -131,7 +134,8 @@ def estimate_derivatives(t, P, method: str = "homd", differentiator: dict | None
         unknown = sorted(set(table) - {"window_s", "polyorder"})
         if unknown:
             raise ParameterError(f"The 'differentiator' parameter of {owner} has unknown key "
-                                 f"'{unknown[0]}' for method 'savgol' (allowed: polyorder, window_s)")
+                                 f"'{unknown[0]}' for method 'savgol' (allowed: polyorder, "
+                                 "window_s)")
         return savgol_derivatives(t, P, **table)
     from ..estimation import build_differentiator
 

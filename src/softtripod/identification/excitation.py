@@ -66,10 +66,12 @@ class ExcitationSignal:
                 raise ShapeError(f"The 'phases_rad' parameter of {owner} must have the shape of "
                                  f"'omegas_rad_s' {omegas.shape}; got {phases.shape}")
         if not (math.isfinite(self.scale_deg) and math.isfinite(self.duration_s)):
-            raise ParameterError(f"The 'scale_deg' and 'duration_s' parameters of {owner} must be finite; "
+            raise ParameterError(f"The 'scale_deg' and 'duration_s' parameters of {owner} must be "
+                                 "finite; "
                                  f"got {self.scale_deg!r}, {self.duration_s!r}")
         if self.duration_s <= 0:
-            raise ParameterError(f"The 'duration_s' parameter of {owner} must be > 0; got {self.duration_s!r}")
+            raise ParameterError(f"The 'duration_s' parameter of {owner} must be > 0; got "
+                                 f"{self.duration_s!r}")
 
     def _omegas(self) -> np.ndarray:
         omegas = as_array(self.omegas_rad_s, "omegas_rad_s", "ExcitationSignal")
@@ -156,7 +158,8 @@ class ExcitationPlayer(Controller):
     def reset(self, y0, t0: float = 0.0, u0=None) -> None:
         """Start the signal's clock at ``t0`` (s); the measurement ``y0`` (mm) is not used."""
         if not isinstance(self.signal, ExcitationSignal):
-            raise ParameterTypeError(f"The 'signal' parameter of ExcitationPlayer must be an ExcitationSignal; "
+            raise ParameterTypeError("The 'signal' parameter of ExcitationPlayer must be an "
+                                     "ExcitationSignal; "
                                      f"got {self.signal!r}")
         self._t0 = float(t0)
 

@@ -51,6 +51,7 @@ def motor_positions(radius_mm: float = SERVO_RADIUS_MM,
 def zone_direction(zone: int) -> np.ndarray:
     """Unit vector in the x-z plane pointing at motor ``zone`` (1, 2 or 3): the centre of that zone."""
     if zone not in (1, 2, 3):
-        raise ParameterError(f"The 'zone' parameter of zone_direction must be 1, 2 or 3; got {zone!r}")
+        raise ParameterError("The 'zone' parameter of zone_direction must be 1, 2 or 3; got "
+                             f"{zone!r}")
     phi = MOTOR_AZIMUTHS_RAD[zone - 1]
     return np.array([math.cos(phi), 0.0, math.sin(phi)])

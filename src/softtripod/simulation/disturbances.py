@@ -52,9 +52,11 @@ class Push:
         if self.duration_s <= 0 or self.start_s < 0 or self.ramp_s < 0:
             raise ParameterError("Push needs start_s >= 0, duration_s > 0 and ramp_s >= 0")
         if not 0.0 <= self.position <= 1.0:
-            raise ParameterError(f"The 'position' parameter of Push must be in [0, 1]; got {self.position!r}")
+            raise ParameterError("The 'position' parameter of Push must be in [0, 1]; got "
+                                 f"{self.position!r}")
         if len(self.force_mN) != 3 or not all(math.isfinite(f) for f in self.force_mN):
-            raise ParameterError(f"The 'force_mN' parameter of Push must be 3 finite numbers; got {self.force_mN!r}")
+            raise ParameterError("The 'force_mN' parameter of Push must be 3 finite numbers; got "
+                                 f"{self.force_mN!r}")
 
     def scale(self, t: float) -> float:
         """Fraction (0..1) of the force applied at time t (s): trapezoid with ramps of ramp_s."""
@@ -99,9 +101,11 @@ class AddedMass:
     def __post_init__(self):
         _check_leg(self.leg, "AddedMass")
         if not self.mass_kg > 0 or self.start_s < 0:
-            raise ParameterError(f"AddedMass needs mass_kg > 0 and start_s >= 0; got {self.mass_kg!r}, {self.start_s!r}")
+            raise ParameterError("AddedMass needs mass_kg > 0 and start_s >= 0; got "
+                                 f"{self.mass_kg!r}, {self.start_s!r}")
         if not 0.0 <= self.position <= 1.0:
-            raise ParameterError(f"The 'position' parameter of AddedMass must be in [0, 1]; got {self.position!r}")
+            raise ParameterError("The 'position' parameter of AddedMass must be in [0, 1]; got "
+                                 f"{self.position!r}")
 
     def active(self, t: float) -> bool:
         """Whether the mass is on at time t (s)."""

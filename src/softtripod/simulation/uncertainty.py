@@ -26,9 +26,11 @@ def _finite_vector(value, name: str, owner: str, size: int = 3) -> tuple[float, 
     try:
         vec = tuple(float(v) for v in value)
     except (TypeError, ValueError) as exc:
-        raise ParameterError(f"The '{name}' parameter of {owner} must be {size} numbers; got {value!r}") from exc
+        raise ParameterError(f"The '{name}' parameter of {owner} must be {size} numbers; got "
+                             f"{value!r}") from exc
     if len(vec) != size or not all(math.isfinite(v) for v in vec):
-        raise ParameterError(f"The '{name}' parameter of {owner} must be {size} finite numbers; got {value!r}")
+        raise ParameterError(f"The '{name}' parameter of {owner} must be {size} finite numbers; "
+                             f"got {value!r}")
     return vec
 
 
@@ -76,13 +78,15 @@ class UncertaintyConfig:
                      "offset_start_s", "sine_frequency_hz"):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0):
-                raise ParameterError(f"The '{name}' parameter of {owner} must be >= 0; got {value!r}")
+                raise ParameterError(f"The '{name}' parameter of {owner} must be >= 0; got "
+                                     f"{value!r}")
             object.__setattr__(self, name, value)
         for name in ("input_scale", "rest_position_mm", "offset_acceleration_mm_s2",
                      "sine_acceleration_mm_s2"):
             object.__setattr__(self, name, _finite_vector(getattr(self, name), name, owner))
         if not all(s > 0 for s in self.input_scale):
-            raise ParameterError(f"The 'input_scale' parameter of {owner} must be > 0; got {self.input_scale!r}")
+            raise ParameterError(f"The 'input_scale' parameter of {owner} must be > 0; got "
+                                 f"{self.input_scale!r}")
 
     def true_matrices(self, model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A_v, A_p, B) of the true plant from a NominalModel (1/s, 1/s^2, mm/(s^2 rad))."""

@@ -181,15 +181,18 @@ class NatNetClientConfig:
             raise ParameterError(f"The 'source' parameter of {owner} must be 'marker_set', "
                                  f"'labeled_markers' or 'rigid_body'; got {self.source!r}")
         if not isinstance(self.marker_set, str) or not self.marker_set:
-            raise ParameterError(f"The 'marker_set' parameter of {owner} must be a non-empty string; "
+            raise ParameterError(f"The 'marker_set' parameter of {owner} must be a non-empty "
+                                 "string; "
                                  f"got {self.marker_set!r}")
         for key, low in (("rigid_body_id", 0), ("marker_count", 1)):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ParameterError(f"The '{key}' parameter of {owner} must be an integer >= {low}; "
+                raise ParameterError(f"The '{key}' parameter of {owner} must be an integer >= "
+                                     f"{low}; "
                                      f"got {value!r}")
         if not isinstance(self.transform, CaptureTransform):
-            raise ParameterError(f"The 'transform' parameter of {owner} must be a CaptureTransform; "
+            raise ParameterError(f"The 'transform' parameter of {owner} must be a "
+                                 "CaptureTransform; "
                                  f"got {self.transform!r}")
         self.timeout_s = check_positive(self.timeout_s, "timeout_s", owner)
         self.keepalive_interval_s = check_positive(self.keepalive_interval_s,
@@ -199,14 +202,16 @@ class NatNetClientConfig:
         self.max_speed_mm_s = check_nonnegative(self.max_speed_mm_s, "max_speed_mm_s", owner)
         box = (self.workspace_min_mm, self.workspace_max_mm)
         if (box[0] is None) != (box[1] is None):
-            raise ParameterError(f"The 'workspace_min_mm' and 'workspace_max_mm' parameters of {owner} "
+            raise ParameterError("The 'workspace_min_mm' and 'workspace_max_mm' parameters of "
+                                 f"{owner} "
                                  f"must both be set or both be None; got {box!r}")
         if box[0] is not None:
             low, high = (np.asarray(b, dtype=float) for b in box)
             if low.shape != (3,) or high.shape != (3,) or not np.all(np.isfinite([low, high])) \
                     or not np.all(low < high):
                 raise ParameterError(f"The 'workspace_min_mm' and 'workspace_max_mm' parameters of "
-                                     f"{owner} must be three finite mm each, min < max; got {box!r}")
+                                     f"{owner} must be three finite mm each, min < max; got "
+                                     f"{box!r}")
 
 
 @dataclasses.dataclass(frozen=True)
