@@ -1,10 +1,11 @@
 """The reproduction manifest: which scenario file each experiment of Section VII runs, and with which controllers.
 
-``scenarios/paper/reproduce.toml`` lists the experiments (each one a scenario file beside it), the
-controller variants (each one a ``[controller]`` table that replaces the scenario's), the
-identification run, the PID tuning, and the overrides of the full and the ``--quick`` runs. It is
-loaded strictly with :func:`softtripod.config.from_dict`: unknown keys, wrong types and bad values
-raise :class:`~softtripod.errors.ConfigError` naming the dotted key.
+The shipped ``paper/reproduce.toml`` (:mod:`softtripod.scenarios`) lists the experiments (each one
+a scenario file beside it), the controller variants (each one a ``[controller]`` table that
+replaces the scenario's), the identification run, the PID tuning, and the overrides of the full
+and the ``--quick`` runs. It is loaded strictly with :func:`softtripod.config.from_dict`: unknown
+keys, wrong types and bad values raise :class:`~softtripod.errors.ConfigError` naming the dotted
+key.
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from ..config import from_dict, load_toml
-from ..errors import ConfigError
+from .. import scenarios
+from ..config import from_dict, load_config
+from ..errors import ConfigError, ParameterError
 
 __all__ = ["EXPERIMENTS", "CONTROLLERS", "METRICS", "IdentificationSpec", "PIDTuningSpec", "ModeSpec",
            "ExperimentSpec", "Manifest", "load_manifest", "DEFAULT_MANIFEST"]
@@ -28,8 +30,8 @@ CONTROLLERS = ("proposed", "proposed_no_compensation", "pid", "adrc", "smc", "pr
 METRICS = ("settling_time_s", "overshoot_mm", "rms_error_mm", "max_error_mm", "recovery_time_s",
            "steady_state_error_mm", "saturated_fraction")
 
-#: The manifest shipped with the package's scenarios.
-DEFAULT_MANIFEST = Path(__file__).resolve().parents[3] / "scenarios" / "paper" / "reproduce.toml"
+#: The manifest shipped with the package (package data, :mod:`softtripod.scenarios`).
+DEFAULT_MANIFEST = scenarios.ROOT / "paper" / "reproduce.toml"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,12 +69,15 @@ class IdentificationSpec:
 
         for name in (self.excitation, *self.compare_excitations):
             if name not in EXCITATIONS:
-                raise ValueError(f"'excitation' must be one of {', '.join(EXCITATIONS)}; got {name!r}")
+                raise ParameterError(f"'excitation' must be one of {', '.join(EXCITATIONS)}; got "
+                                     f"{name!r}")
         if self.method not in DERIVATIVE_METHODS:
-            raise ValueError(f"'method' must be one of {', '.join(DERIVATIVE_METHODS)}; got {self.method!r}")
+            raise ParameterError(f"'method' must be one of {', '.join(DERIVATIVE_METHODS)}; got "
+                                 f"{self.method!r}")
         if self.controller_model not in ("identified", "paper", "fem-condensed"):
-            raise ValueError("'controller_model' must be one of 'identified', 'paper', 'fem-condensed'; "
-                             f"got {self.controller_model!r}")
+            raise ParameterError("'controller_model' must be one of 'identified', 'paper', "
+                                 "'fem-condensed'; "
+                                 f"got {self.controller_model!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,11 +100,13 @@ class PIDTuningSpec:
 
     def __post_init__(self):
         if self.experiment not in EXPERIMENTS:
-            raise ValueError(f"'experiment' must be one of {', '.join(EXPERIMENTS)}; got {self.experiment!r}")
+            raise ParameterError(f"'experiment' must be one of {', '.join(EXPERIMENTS)}; got "
+                                 f"{self.experiment!r}")
         if not self.initial_settling_time_s > 0:
-            raise ValueError(f"'initial_settling_time_s' must be > 0; got {self.initial_settling_time_s!r}")
+            raise ParameterError("'initial_settling_time_s' must be > 0; got "
+                                 f"{self.initial_settling_time_s!r}")
         if self.max_evaluations < 4:
-            raise ValueError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
+            raise ParameterError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,18 +136,20 @@ class ModeSpec:
     def __post_init__(self):
         for key in (*self.durations_s, *self.controllers):
             if key not in EXPERIMENTS:
-                raise ValueError(f"unknown experiment {key!r} (allowed: {', '.join(EXPERIMENTS)})")
+                raise ParameterError(f"unknown experiment {key!r} (allowed: "
+                                     f"{', '.join(EXPERIMENTS)})")
         for key, value in self.durations_s.items():
             if not value > 0:
-                raise ValueError(f"'durations_s.{key}' must be > 0; got {value!r}")
+                raise ParameterError(f"'durations_s.{key}' must be > 0; got {value!r}")
         for key, names in self.controllers.items():
             bad = [n for n in names if n not in CONTROLLERS]
             if bad:
-                raise ValueError(f"'controllers.{key}' names unknown controller {bad[0]!r}")
+                raise ParameterError(f"'controllers.{key}' names unknown controller {bad[0]!r}")
         if self.excitation_duration_s is not None and not self.excitation_duration_s > 0:
-            raise ValueError(f"'excitation_duration_s' must be > 0; got {self.excitation_duration_s!r}")
+            raise ParameterError("'excitation_duration_s' must be > 0; got "
+                                 f"{self.excitation_duration_s!r}")
         if self.max_evaluations is not None and self.max_evaluations < 4:
-            raise ValueError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
+            raise ParameterError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,10 +173,10 @@ class ExperimentSpec:
     def __post_init__(self):
         bad = [n for n in self.controllers if n not in CONTROLLERS]
         if bad:
-            raise ValueError(f"'controllers' names unknown controller {bad[0]!r} "
-                             f"(allowed: {', '.join(CONTROLLERS)})")
+            raise ParameterError(f"'controllers' names unknown controller {bad[0]!r} "
+                                 f"(allowed: {', '.join(CONTROLLERS)})")
         if not self.controllers:
-            raise ValueError("'controllers' must name at least one controller")
+            raise ParameterError("'controllers' must name at least one controller")
 
 
 @dataclasses.dataclass
@@ -202,23 +211,26 @@ class Manifest:
     def __post_init__(self):
         unknown = sorted(set(self.experiments) - set(EXPERIMENTS))
         if unknown:
-            raise ValueError(f"unknown experiment {unknown[0]!r} (allowed: {', '.join(EXPERIMENTS)})")
+            raise ParameterError(f"unknown experiment {unknown[0]!r} (allowed: "
+                                 f"{', '.join(EXPERIMENTS)})")
         missing = [e for e in EXPERIMENTS if e not in self.experiments]
         if missing:
-            raise ValueError(f"missing experiment {missing[0]!r}")
+            raise ParameterError(f"missing experiment {missing[0]!r}")
         names = set(self.controllers)
         for exp, spec in self.experiments.items():
             for name in spec.controllers:
                 if name not in names:
-                    raise ValueError(f"experiments.{exp} uses controller {name!r}, which has no "
-                                     f"[controllers.{name}] table")
+                    raise ParameterError(f"experiments.{exp} uses controller {name!r}, which has "
+                                         "no "
+                                         f"[controllers.{name}] table")
         for name, table in self.controllers.items():
             if name not in CONTROLLERS:
-                raise ValueError(f"unknown controller {name!r} (allowed: {', '.join(CONTROLLERS)})")
+                raise ParameterError(f"unknown controller {name!r} (allowed: "
+                                     f"{', '.join(CONTROLLERS)})")
             if not isinstance(table, dict) or "kind" not in table:
-                raise ValueError(f"[controllers.{name}] needs a 'kind'")
+                raise ParameterError(f"[controllers.{name}] needs a 'kind'")
         if "pid" in names and self.controllers["pid"].get("kind") != "pid":
-            raise ValueError("[controllers.pid] must have kind = \"pid\" (its gains are tuned)")
+            raise ParameterError("[controllers.pid] must have kind = \"pid\" (its gains are tuned)")
 
     def path(self, relative: str) -> Path:
         """A file named in the manifest, resolved from the manifest's directory."""
@@ -241,7 +253,7 @@ def load_manifest(path: str | Path = DEFAULT_MANIFEST) -> Manifest:
     Parameters
     ----------
     path : str or Path
-        The manifest TOML (default: ``scenarios/paper/reproduce.toml``).
+        The manifest TOML (default: :data:`DEFAULT_MANIFEST`, the shipped ``paper/reproduce.toml``).
 
     Raises
     ------
@@ -249,15 +261,16 @@ def load_manifest(path: str | Path = DEFAULT_MANIFEST) -> Manifest:
         Missing file, invalid TOML, a bad key (named), or a scenario file that does not exist.
     """
     path = Path(path)
-    data = load_toml(path)
-    try:
+
+    def build(data: dict) -> Manifest:
         manifest = from_dict(Manifest, data)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from exc
-    manifest.base_dir = path.parent
-    for exp, spec in manifest.experiments.items():
-        if not manifest.path(spec.scenario).exists():
-            raise ConfigError(f"{path}: 'experiments.{exp}.scenario': no file {spec.scenario!r}")
-    if not manifest.path(manifest.identification.scenario).exists():
-        raise ConfigError(f"{path}: 'identification.scenario': no file {manifest.identification.scenario!r}")
-    return manifest
+        manifest.base_dir = path.parent
+        files = {f"experiments.{exp}.scenario": spec.scenario
+                 for exp, spec in manifest.experiments.items()}
+        files["identification.scenario"] = manifest.identification.scenario
+        for key, file in files.items():
+            if not manifest.path(file).exists():
+                raise ConfigError(f"'{key}': no file {file!r}")
+        return manifest
+
+    return load_config(path, build)
