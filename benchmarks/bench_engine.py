@@ -1,7 +1,7 @@
 """Benchmark: the study engine (Dask ``distributed``) against the same runs in one process.
 
 1. **Overhead and scaling**, runs of about 1 s: the nominal-plant step of
-   ``scenarios/examples/step_y.toml`` with the PID (general runner) for ``LONG_S`` simulated seconds,
+   ``examples/step_y.toml`` with the PID (general runner) for ``LONG_S`` simulated seconds,
    one noise seed per run. The same ``N_LONG`` runs are timed in this process
    (:func:`~softtripod.experiments.study.runs.execute_study_run` in a loop), then through
    :meth:`Engine.map` on a local cluster of 1 and of 2 workers (each cluster warmed by one run per
@@ -9,7 +9,7 @@
    overhead per run against one process (goal: within 5 %) and the 1 -> 2 worker ratio (goal
    >= 1.8x).
 2. **Nominal study throughput**: ``N_SHORT`` runs of 3 s with the four controllers of
-   ``scenarios/studies/robustness.toml`` (120 Hz capture) through :meth:`Engine.as_completed` on 2
+   ``studies/robustness.toml`` (120 Hz capture) through :meth:`Engine.as_completed` on 2
    workers, as ``softtripod sweep`` runs them, timed from the cluster's start; extrapolated to
    1000 runs (goal: under 10 minutes).
 
@@ -24,17 +24,16 @@ import copy
 import math
 import os
 import time
-from pathlib import Path
 
+from softtripod import scenarios
 from softtripod.config import load_toml
 from softtripod.experiments.engine import Engine
 from softtripod.experiments.study.factors import nominal_factors
 from softtripod.experiments.study.plan import StudyRun, load_study, run_id
 from softtripod.experiments.study.runs import execute_study_run
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "scenarios" / "examples" / "step_y.toml"
-STUDY = ROOT / "scenarios" / "studies" / "robustness.toml"
+SCENARIO = scenarios.path("examples/step_y.toml")
+STUDY = scenarios.path("studies/robustness.toml")
 LONG_S = 20.0
 
 

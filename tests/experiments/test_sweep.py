@@ -10,6 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from softtripod import scenarios
 from softtripod.errors import ConfigError
 from softtripod.experiments.manifest import METRICS
 from softtripod.experiments.study import FACTORS, ResultStore, load_study, plan_runs, sweep
@@ -176,15 +177,16 @@ def test_resume_after_the_process_is_killed_half_way(tmp_path, plan_writer):
 def test_the_sweep_command_as_the_docs_show_it(tmp_path):
     docs = (ROOT / "docs" / "experiments.md").read_text()
     line = next(ln.strip() for ln in docs.splitlines()
-                if ln.strip().startswith("softtripod sweep scenarios/studies/robustness.toml")
+                if ln.strip().startswith("softtripod sweep studies/robustness.toml")
                 and "--quick" in ln)
     args = line.split()[2:]
-    assert args[:3] == ["scenarios/studies/robustness.toml", "--out", "study"] and "--quick" in args
-    command, env = _sweep_command(ROOT / args[0], tmp_path / "study", *args[3:], "--no-progress")
-    done = subprocess.run(command, env=env, cwd=ROOT, capture_output=True, text=True, timeout=850)
+    assert args[:3] == ["studies/robustness.toml", "--out", "study"] and "--quick" in args
+    # run from an empty folder: the shipped study is found by its name
+    command, env = _sweep_command(args[0], "study", *args[3:], "--no-progress")
+    done = subprocess.run(command, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=850)
     assert done.returncode == 0, done.stderr
     table = pd.read_parquet(tmp_path / "study" / "results.parquet")
-    study = load_study(ROOT / args[0]).with_quick()
+    study = load_study(scenarios.path(args[0])).with_quick()
     assert len(table) == study.quick.points * len(study.quick.seeds) * len(study.controllers)
     assert (tmp_path / "study" / "report.html").exists()
 

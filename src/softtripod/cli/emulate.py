@@ -21,6 +21,8 @@ import sys
 import threading
 import time
 
+from .. import scenarios
+
 __all__ = ["add_parser", "run"]
 
 
@@ -40,7 +42,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="servo-board protocol (default kit)")
     parser.add_argument("--serial", default="pty", metavar="pty|PORT",
                         help="servo link: 'pty' (default) or a TCP port on 127.0.0.1 (0 = free port)")
-    parser.add_argument("--config", metavar="ROBOT.toml",
+    parser.add_argument("--config", metavar="ROBOT.toml", type=scenarios.resolve,
                         help="take the servo mapping (offset_deg, sign, slots, protocol) from this "
                              "robot file's [servo] table")
     parser.add_argument("--address", default="127.0.0.1", help="NatNet address (default 127.0.0.1)")
@@ -85,18 +87,10 @@ def _servo_table(path: str, protocol: str):
     """The ``[servo]`` table of the robot file ``path``; every error names the file."""
     import dataclasses
 
-    from ..config import from_dict, load_toml
-    from ..errors import ConfigError
+    from ..config import load_config
     from ..hardware.config import ServoDriverConfig
 
-    try:
-        table = load_toml(path).get("servo", {})
-        servo = from_dict(ServoDriverConfig, table, "servo")
-    except ConfigError as exc:
-        text = str(exc)
-        raise ConfigError(text if text.startswith(str(path)) else f"{path}: {text}") from exc
-    except OSError as exc:  # a directory, or no permission
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    servo = load_config(path, ServoDriverConfig, table="servo")
     return dataclasses.replace(servo, protocol=protocol)
 
 

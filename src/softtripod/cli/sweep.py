@@ -28,7 +28,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser = subparsers.add_parser("sweep", help="run a robustness study (scenarios x controllers "
                                    "x factors x seeds) on a Dask cluster",
                                    description=__doc__.split("\n\n")[0])
-    parser.add_argument("study", metavar="STUDY.toml", help="study file (scenarios/studies/)")
+    from .. import scenarios
+
+    parser.add_argument("study", metavar="STUDY.toml", type=scenarios.resolve,
+                        help="study file, or a shipped one (studies/robustness.toml, "
+                             "studies/robustness_fem.toml)")
     parser.add_argument("--out", required=True, help="output directory (re-use it to resume)")
     parser.add_argument("--quick", action="store_true",
                         help="the study's [quick] variant: fewer points and seeds, shorter runs")

@@ -1,4 +1,4 @@
-"""Study files (``scenarios/studies/*.toml``) and the list of runs they stand for.
+"""Study files (shipped: ``studies/*.toml`` of :mod:`softtripod.scenarios`) and their runs.
 
 A study crosses scenarios x controllers x design points x seeds. The design points are drawn from
 the ``[factors]`` (:mod:`.factors`): every combination of the listed levels (``method = "grid"``),
