@@ -1,5 +1,6 @@
 import math
 
+import dask
 import pytest
 
 from softtripod.errors import ConfigError, ParameterError
@@ -14,6 +15,8 @@ def engine():
 
 def test_map_keeps_order_and_reraises(engine):
     assert engine.n_workers == 2
+    # the workers run without the statistical profiler (WORKER_CONFIG)
+    assert set(engine.client.run(dask.config.get, "distributed.worker.profile.enabled").values()) == {False}
     assert engine.map(math.sqrt, [16.0, 1.0, 9.0, 4.0]) == [4.0, 1.0, 3.0, 2.0]
     with pytest.raises(ValueError, match="math domain error"):
         engine.map(math.sqrt, [4.0, -1.0, 9.0])

@@ -28,7 +28,12 @@ from typing import Any, Callable, Iterable, Iterator
 
 from ..errors import ConfigError, ParameterError
 
-__all__ = ["Engine", "TaskResult", "describe_failure"]
+__all__ = ["Engine", "TaskResult", "describe_failure", "WORKER_CONFIG"]
+
+#: Dask settings of the local cluster's workers. The statistical profiler samples the running
+#: task's stack every 10 ms under the GIL, which slowed our pure-Python runs by several per cent;
+#: a run is one task, so its profile would tell nothing a run log does not.
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 def describe_failure(exc: BaseException) -> str:
@@ -86,6 +91,7 @@ class Engine:
 
     # ---- lifetime ---------------------------------------------------------------------------
     def __enter__(self) -> "Engine":
+        import dask
         from distributed import Client, LocalCluster
 
         if self.scheduler is not None:
@@ -101,9 +107,10 @@ class Engine:
         if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
             raise ParameterError(f"The 'workers' parameter of Engine must be an integer >= 1; "
                                  f"got {self.workers!r}")
-        self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                     host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                                     silence_logs=logging.CRITICAL)
+        with dask.config.set(WORKER_CONFIG):   # the nannies hand it to their workers
+            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                         host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                         silence_logs=logging.CRITICAL)
         try:
             self._client = Client(self._cluster)
         except BaseException:
