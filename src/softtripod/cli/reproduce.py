@@ -3,7 +3,8 @@
 Writes ``DIR/report.md`` and ``DIR/report.html`` (figures in ``DIR/figures``), ``DIR/metrics.json``
 (experiment -> controller -> metric), each run's log in ``DIR/runs/<experiment>/<controller>.csv``,
 the excitation log and the identified model. ``--quick`` runs the reduced version (coarse mesh,
-shorter runs, fewer controller variants).
+shorter runs, fewer controller variants). The runs go to a local Dask cluster of ``--jobs``
+workers (1: all in this process), or to an existing cluster with ``--scheduler ADDRESS``.
 """
 
 from __future__ import annotations

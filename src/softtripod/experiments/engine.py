@@ -107,10 +107,18 @@ class Engine:
         if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
             raise ParameterError(f"The 'workers' parameter of Engine must be an integer >= 1; "
                                  f"got {self.workers!r}")
-        with dask.config.set(WORKER_CONFIG):   # the nannies hand it to their workers
-            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                         host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                                         silence_logs=logging.CRITICAL)
+        try:
+            with dask.config.set(WORKER_CONFIG):   # the nannies hand it to their workers
+                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                             processes=True, host="127.0.0.1",
+                                             dashboard_address="127.0.0.1:0",
+                                             silence_logs=logging.CRITICAL)
+        except RuntimeError as exc:
+            # The workers are spawned: they import the main module again, so a script that starts
+            # an Engine at import time (outside ``if __name__ == "__main__":``) cannot start them.
+            raise ConfigError(f"the local Dask cluster did not start ({exc}); a script that "
+                              f"starts an Engine must do so under 'if __name__ == \"__main__\":'"
+                              ) from exc
         try:
             self._client = Client(self._cluster)
         except BaseException:
