@@ -33,7 +33,7 @@ def add_experiments_option(parser: argparse.ArgumentParser, flag: str, help_text
     from ..experiments.manifest import EXPERIMENTS
 
     parser.add_argument(flag, nargs="+", choices=EXPERIMENTS, metavar="EXPERIMENT",
-                        dest="experiments", help=f"{help_text} ({', '.join(EXPERIMENTS)})")
+                        dest="experiments", help=f"{help_text}: {', '.join(EXPERIMENTS)}")
 
 
 def add_engine_options(parser: argparse.ArgumentParser, workers_flag: str = "--workers",
