@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 import math
 from typing import Callable, NamedTuple
 
@@ -106,9 +107,9 @@ class LimitedController(Controller):
         """
         self._parameters()
 
+    @abc.abstractmethod
     def _parameters(self) -> np.ndarray:
-        """Checked parameter record (subclasses)."""
-        raise NotImplementedError
+        """Checked parameter record (each controller builds its own)."""
 
     @property
     def time(self) -> float | None:

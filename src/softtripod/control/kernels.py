@@ -22,6 +22,7 @@ from numba.core import types
 from numba.extending import overload
 from numba.np.numpy_support import from_dtype
 
+from ..errors import ParameterTypeError
 from ..estimation import kernels as D
 from ..estimation.eso import eso_update
 from ..estimation.uncertainty import uncertainty_estimate
@@ -414,7 +415,8 @@ def controller_step(cprm, cst, dprm, dst, y, t, ref, ua):
     int
         :data:`OK` or the failure status (the command and time then unchanged).
     """
-    raise NotImplementedError("controller_step is compiled: call it from a numba function")
+    raise ParameterTypeError("controller_step is compiled only: call it from a numba function, "
+                             "or step the controller with its step()")
 
 
 @overload(controller_step, jit_options={"cache": True})

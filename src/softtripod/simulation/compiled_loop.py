@@ -22,7 +22,7 @@ import numpy as np
 
 from ..control.kernels import OK as _CONTROLLER_OK
 from ..control.kernels import controller_step
-from ..errors import SofttripodError
+from ..errors import ParameterTypeError, SofttripodError
 from .mocap import MotionCapture, measure
 from .nominal_plant import PlantKernel, diverged, plant_markers, plant_step, substeps
 from .record import RunResult
@@ -450,7 +450,8 @@ def _diagnostic_words(ck) -> tuple[list, np.ndarray]:
     them (each a (3,) field or one row of a (3, 3) field), in that order."""
     dtype = ck.state.dtype
     if dtype.itemsize % 8 or any(dtype[name].base != np.float64 for name in dtype.names):
-        raise TypeError(f"controller state records must hold float64 fields only; got {dtype}")
+        raise ParameterTypeError(f"controller state records must hold float64 fields only; "
+                                 f"got {dtype}")
     names, index = [], []
     for name, (field, row) in ck.diagnostics.items():
         start = dtype.fields[field][1] // 8 + (0 if row is None else 3 * row)
