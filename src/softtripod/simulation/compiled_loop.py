@@ -48,7 +48,7 @@ LOOP_STATE = np.dtype([
     ("newest", np.int64),       # newest delivered frame not yet used (ticked runs), -1 = none
     ("started", np.bool_),      # the controller has been reset
     ("row", np.int64),          # rows recorded
-    ("k_failed", np.int64),     # frame of the failed update
+    ("k_event", np.int64),      # frame of the controller's reset or failed update
     ("status", np.int64),       # the controller's status when it failed
     ("command", np.float64, 3),  # the command held by the servos, rad
 ], align=True)
@@ -237,7 +237,7 @@ def _until_start(loop_state, sched, sensor, servos, plant, refs, rows):
                 _record(ls, n, use, fed, sched, sensor, servos, plant,
                         refs.values[refs.at_update[upd]], rows)
                 ls.started = True
-                ls.k_failed = use
+                ls.k_event = use
                 ls.events_done = True
                 return _NEEDS_RESET
             if _pause(ls, sched, n):
@@ -287,7 +287,7 @@ def _loop(loop_state, sched, sensor, servos, plant, ctrl, refs, rows, saved):
                 status = controller_step(c_prm, c_state, d_prm, d_state, measured[use], n_cap * dt,
                                          ref_values[at_capture[use]], fed)
                 if status != _CONTROLLER_OK:
-                    ls.k_failed = use
+                    ls.k_event = use
                     ls.status = status
                     return _CONTROLLER_FAILED
                 u = c_state[0].u
@@ -368,7 +368,7 @@ def _references(reference: Reference, at_capture: np.ndarray, at_update: np.ndar
     return References(values, np.ascontiguousarray(rows[:m]), np.ascontiguousarray(rows[m:]))
 
 
-def run(plant, controller, kernel, reference: Reference, timing, servo: ServoModel,
+def run(controller, kernel: PlantKernel, reference: Reference, timing, servo: ServoModel,
         mocap: MotionCapture, u0: np.ndarray, u_feedback: str, progress, meta) -> RunResult:
     """The compiled run of :func:`~softtripod.simulation.runner.run_closed_loop` (arguments
     checked there); ``kernel`` is the plant's :class:`PlantKernel` after its reset, ``meta`` a
@@ -411,7 +411,7 @@ def run(plant, controller, kernel, reference: Reference, timing, servo: ServoMod
                              saved)
             ls = loop_state[0]
             if code == _NEEDS_RESET:
-                k = int(ls["k_failed"])
+                k = int(ls["k_event"])
                 controller.reset(sensor.measured[k].copy(), float(cap_steps[k] * dt),
                                  rows.u_feedback[0].copy())
                 ck = controller.kernel()
@@ -427,7 +427,7 @@ def run(plant, controller, kernel, reference: Reference, timing, servo: ServoMod
             if code == _CONTROLLER_FAILED:
                 try:
                     controller.kernel().raise_for_status(int(ls["status"]),
-                                                         float(cap_steps[int(ls["k_failed"])] * dt))
+                                                         float(cap_steps[int(ls["k_event"])] * dt))
                 except SofttripodError as exc:
                     exc.partial_result = result
                     raise

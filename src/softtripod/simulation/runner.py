@@ -416,8 +416,8 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, 
         def meta(frames, dropped):
             return _meta(dt, L, control_rate_hz, timing, frames, dropped, u_feedback, servo,
                          reference, "compiled")
-        return compiled_loop.run(plant, controller, plant.kernel(), reference, timing, servo,
-                                 mocap, u0, u_feedback, progress, meta)
+        return compiled_loop.run(controller, plant.kernel(), reference, timing, servo, mocap, u0,
+                                 u_feedback, progress, meta)
     replica = ServoModel(servo.config.replica())
     replica.reset(u0)
     command = u_now.copy()
