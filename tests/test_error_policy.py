@@ -22,11 +22,6 @@ BUILTIN_EXCEPTIONS = frozenset(
     name for name, value in vars(builtins).items()
     if isinstance(value, type) and issubclass(value, BaseException))
 
-# Modules converted by their owner on another branch; this list is emptied when the branches merge.
-NOT_YET_CONVERTED = frozenset({
-    "simulation/reduced_plant.py", "simulation/fem_plant.py",
-    "fem/reduced_kernels.py", "experiments/reproduce.py", "cli/reproduce.py", "cli/reduce.py",
-})
 
 
 def bare_raises(tree: ast.AST) -> list[tuple[int, str]]:
@@ -66,16 +61,9 @@ def test_no_bare_builtin_raise_in_src():
     offenders = []
     for path in modules:
         relative = path.relative_to(SRC).as_posix()
-        if relative in NOT_YET_CONVERTED:
-            continue
         for line, name in bare_raises(ast.parse(path.read_text(encoding="utf-8"))):
             offenders.append(f"src/softtripod/{relative}:{line}: raise {name}")
     assert not offenders, "raise a softtripod.errors class instead:\n" + "\n".join(offenders)
-
-
-def test_the_not_yet_converted_list_names_existing_files():
-    missing = [name for name in NOT_YET_CONVERTED if not (SRC / name).is_file()]
-    assert not missing
 
 
 @pytest.mark.parametrize("name", errors.__all__)
