@@ -1,6 +1,7 @@
 """Strict configuration loading: every error names its dotted key; writing round-trips."""
 
 import dataclasses
+import tomllib
 from typing import Literal
 
 import pytest
@@ -85,6 +86,15 @@ def test_broken_toml_names_the_file(tmp_path):
 def test_non_finite_values_are_not_written():
     with pytest.raises(ConfigError, match="x"):
         dumps_toml({"x": float("inf")})
+
+
+def test_tables_inside_arrays_round_trip_as_inline_tables():
+    data = {"reference": {"kind": "step",
+                          "steps": [{"time_s": 0.3, "point_mm": [0.0, 29.7, 0.0]},
+                                    {"time_s": 1.0, "point_mm": [1.0, 30.0, -2.5]}]}}
+    assert tomllib.loads(dumps_toml(data)) == data
+    with pytest.raises(ConfigError, match=r"reference\.steps\[0\]\.time_s"):
+        dumps_toml({"reference": {"steps": [{"time_s": float("nan")}]}})
 
 
 def test_load_config_builds_a_dataclass_and_names_the_file(tmp_path):

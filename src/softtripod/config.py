@@ -232,6 +232,9 @@ def _toml_value(value: Any, path: str) -> str:
         return f'"{escaped}"'
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v, _join(path, i)) for i, v in enumerate(value)) + "]"
+    if isinstance(value, dict):  # an inline table, e.g. one of [reference] steps
+        return "{ " + ", ".join(f"{k} = {_toml_value(v, _join(path, k))}"
+                                for k, v in value.items() if v is not None) + " }"
     raise ConfigError(f"'{path}' cannot be written to TOML: {value!r}")
 
 
@@ -241,7 +244,8 @@ def dumps_toml(data: dict, _prefix: str = "") -> str:
     Parameters
     ----------
     data : dict
-        Nested tables of bools, ints, finite floats, strings and arrays of them.
+        Nested tables of bools, ints, finite floats, strings and arrays of them (a table inside
+        an array is written inline).
     """
     scalars, tables = [], []
     for key, value in data.items():
