@@ -56,9 +56,11 @@ def test_quick_reproduction_on_the_fem_tripod(tmp_path):
             assert (out / "runs" / exp / f"{ctrl}.csv").exists()
     for stem in ("fig4", "fig5", "fig6", "fig7", "fig8", "fig9"):
         assert (out / "figures" / f"{stem}.png").exists()
-    # The tuning never ends worse than its starting point.
-    tuning = json.loads((out / "pid_tuning.json").read_text())
-    assert tuning["cost_mm_s2"] <= tuning["initial_cost_mm_s2"]
+    # --quick loads the shipped tuning (every variant) and scores it on two fresh seeds
+    from softtripod.tuned import load_tuned
+
+    assert set(load_tuned(out / "tuned.toml")) == set(CONTROLLERS)
+    assert json.loads((out / "metrics_seeds.json").read_text())["seeds"] == [1, 2]
     # The paper's claims that hold with a margin on the simulated robot in the quick run
     # (docs/experiments.md: push peak 0.48 mm, mass 0.14 mm, tracking ratio 0.14); the others (the
     # step's settling time, the zones and the tracking RMS, whose targets leave the contact-free

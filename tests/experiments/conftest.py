@@ -89,8 +89,9 @@ def write_plan(directory, controllers=None):
     controllers = controllers or ["proposed", "pid"]
     lines = ['description = "tiny"\n', '[identification]\nscenario = "step_y.toml"\nexcitation = "kit"\n'
              'method = "savgol"\ncontroller_model = "identified"\n',
-             '[pid_tuning]\nexperiment = "step_y"\nmax_evaluations = 4\n',
-             '[quick]\nexcitation_duration_s = 3.0\nmax_evaluations = 4\n'
+             '[tuning]\nexperiment = "step_y"\nbudget = 3\nseeds = [11, 12]\nbatch_size = 2\n',
+             '[evaluation]\nseeds = [1, 2]\n',
+             '[quick]\nexcitation_duration_s = 3.0\nbudget = 2\nevaluation_seeds = [4]\n'
              'durations_s = { step_y = 0.8 }\n[quick.controllers]\nstep_y = ["proposed"]\n']
     for name, (ref, dist, duration) in kinds.items():
         text = _COMMON.format(duration=duration, transient=0.3 if ref == "paper" else 0.0)

@@ -17,6 +17,21 @@ def test_the_shipped_manifest_and_its_scenarios_load():
     assert manifest.quick.plant == {"mesh": "coarse"}
     assert manifest.controllers_for("zone1", quick=True) == ["proposed"]
     assert manifest.controllers_for("zone1", quick=False) == list(CONTROLLERS)
+    # tuned on its own seeds, scored on others; --quick loads the shipped tuning, which holds
+    # every variant, each loadable by a scenario
+    assert not set(manifest.tuning.seeds) & set(manifest.evaluation_seeds(False))
+    assert len(manifest.evaluation_seeds(False)) >= 5
+    from softtripod.tuned import load_tuned
+
+    tuned = load_tuned(manifest.path(manifest.quick.tuned))
+    assert set(tuned) == set(CONTROLLERS)
+    step = manifest.path(manifest.experiments["step_y"].scenario)
+    for name in tuned:
+        from softtripod.config import load_toml
+        from softtripod.experiments.scenario import Scenario
+
+        data = {**load_toml(step), "controller": {"from": "tuned.toml", "use": name}}
+        assert Scenario.from_dict(data, base_dir=step.parent).controller == tuned[name]
 
 
 def test_zone_targets_point_at_their_motor():
@@ -40,11 +55,16 @@ def test_tiny_plan_loads(plan):
 
 @pytest.mark.parametrize("old, new, match", [
     ('excitation = "kit"', 'excitation = "chirp"', "identification.*excitation"),
-    ('max_evaluations = 4\n\n[quick]', 'max_evaluations = 4\ncolour = 1\n\n[quick]', "unknown key 'pid_tuning.colour'"),
+    ('batch_size = 2\n', 'batch_size = 2\ncolour = 1\n', "unknown key 'tuning.colour'"),
+    ('seeds = [1, 2]\n', 'seeds = [1, 11]\n', "seed 11 is both a tuning and an evaluation seed"),
+    ('evaluation_seeds = [4]', 'evaluation_seeds = [12]', "seed 12 is both"),
+    ('seeds = [11, 12]', 'seeds = [11]', "tuning.*>= 2 distinct seeds"),
+    ('budget = 2\n', 'budget = 2\ntuned = "tuned.toml"\n', "not both"),
+    ('budget = 2\n', 'tuned = "none.toml"\n', "'quick.tuned': no file 'none.toml'"),
+    ('batch_size = 2\n', 'batch_size = 2\nweights = { noise = 1.0 }\n', "unknown cost weight 'weights.noise'"),
     ('durations_s = { step_y = 0.8 }', 'durations_s = { step_z = 0.8 }', "unknown experiment 'step_z'"),
     ('step_y = ["proposed"]', 'step_y = ["lqr"]', "unknown controller 'lqr'"),
     ('scenario = "mass.toml"', 'scenario = "missing.toml"', "experiments.mass.scenario"),
-    ('[controllers.pid]\nkind = "pid"', '[controllers.pid]\nkind = "adrc"', "must have kind"),
 ])
 def test_bad_manifests_name_the_key(plan, old, new, match):
     text = plan.read_text()

@@ -7,16 +7,16 @@ from softtripod.experiments.reproduce import (RunSpec, execute_run, experiment_m
                                               scenario_table)
 from softtripod.experiments.scenario import Scenario, run_scenario
 from softtripod.simulation.metrics import recovery_time, steady_state_error, to_json_value
+from softtripod.tuned import load_tuned
 
 
 def test_scenario_table_applies_mode_variant_and_model(plan, tmp_path):
     manifest = load_manifest(plan)
     manifest.quick.plant["internal_dt_s"] = 0.002
-    data = scenario_table(manifest, "step_y", "pid", tmp_path / "m.toml", quick=True,
-                          pid_gains={"Kp": 100.0, "Ki": 50.0, "Kd": 10.0})
+    data = scenario_table(manifest, "step_y", "pid", tmp_path / "m.toml", quick=True)
     assert data["plant"] == {"kind": "nominal", "internal_dt_s": 0.002}
     assert data["run"]["duration_s"] == 0.8
-    assert data["controller"]["kind"] == "pid" and data["controller"]["Kp"] == 100.0
+    assert data["controller"] == {"kind": "pid", "settling_time_s": 0.3}
     assert "differentiator" not in data
     assert data["model"] == {"source": str(tmp_path / "m.toml")}
     full = scenario_table(manifest, "step_y", None, None, quick=False)
@@ -69,20 +69,32 @@ def test_reproduce_writes_metrics_logs_figures_and_report(plan, tmp_path):
     from softtripod.simulation.metrics import rms_error
     from softtripod.simulation.record import RunResult
 
-    logged = RunResult.from_csv(out / "runs" / "tracking" / "proposed.csv")
-    assert metrics["tracking"]["proposed"]["rms_error_mm"] == pytest.approx(
-        rms_error(logged.t, logged.error, start_s=0.3), rel=1e-6)
     for exp in metrics:
         for ctrl in ("proposed", "pid"):
             assert (out / "runs" / exp / f"{ctrl}.csv").stat().st_size > 1000
     assert (out / "figures" / "fig4.png").exists() and not (out / "figures" / "fig5.png").exists()
     assert (out / "model_identified.toml").exists() and (out / "excitation.csv").exists()
-    tuning = json.loads((out / "pid_tuning.json").read_text())
-    assert tuning["evaluations"] <= 4 and len(tuning["history"]) == tuning["evaluations"]
-    assert rep.pid_tuning.gains == pytest.approx(tuning["gains"])
+    # every variant tuned with the same budget; the evaluation runs use the tuned tables and
+    # fresh seeds (1, 2; tuning 11, 12)
+    tuning = json.loads((out / "tuning.json").read_text())
+    assert set(tuning) == {"proposed", "pid"}
+    assert all(len(t["history"]) == 3 and t["cost_mm_s2"] <= t["initial_cost_mm_s2"] for t in tuning.values())
+    tuned = load_tuned(out / "tuned.toml")
+    assert rep.manifest.controllers["pid"] == tuned["pid"] == rep.tuning.controllers["pid"].table
+    assert tuned["pid"]["settling_time_s"] == tuning["pid"]["params"]["settling_time_s"]
+    assert rep.seeds == [1, 2]
+    seeds = json.loads((out / "metrics_seeds.json").read_text())
+    per_seed = seeds["runs"]["tracking"]["proposed"]
+    assert len(per_seed) == 2 and per_seed[0] != per_seed[1]
+    assert metrics["tracking"]["proposed"]["rms_error_mm"] == pytest.approx(
+        (per_seed[0]["rms_error_mm"] + per_seed[1]["rms_error_mm"]) / 2)
+    assert seeds["intervals"]["tracking"]["proposed"]["rms_error_mm"]["n"] == 2
+    first = RunResult.from_csv(out / "runs" / "tracking" / "proposed.csv")
+    assert rms_error(first.t, first.error, start_s=0.3) == pytest.approx(per_seed[0]["rms_error_mm"], rel=1e-6)
+    assert (out / "runs" / "tracking" / "proposed.seed2.csv").exists()
     report = (out / "report.md").read_text()
-    for text in ("The paper's claims", "![Fig. 4", "Identification of the nominal model", "PID tuning",
-                 "| step_y | proposed |", "as in the paper"):
+    for text in ("The paper's claims", "![Fig. 4", "Identification of the nominal model",
+                 "Tuning of every controller", "| step_y | proposed |", "as in the paper", " +- "):
         assert text in report
     html = (out / "report.html").read_text()
     assert '<img src="figures/fig4.png"' in html
@@ -98,7 +110,7 @@ def test_quick_mode_uses_its_overrides_and_duplicates_identical_variants(plan_wr
     plan.write_text(text)
     rep = reproduce(tmp_path / "q", quick=True, manifest_path=plan, jobs=1, show_progress=False,
                     experiments=["step_y"])
-    assert rep.pid_tuning is None
+    assert set(rep.tuning.controllers) == {"proposed", "proposed_hosm"} and rep.seeds == [4]
     a, b = rep.outcomes["step_y"]["proposed"], rep.outcomes["step_y"]["proposed_hosm"]
     assert a.metrics == b.metrics and a.t[-1] == pytest.approx(0.8, abs=0.01)
     logs = tmp_path / "q" / "runs" / "step_y"
@@ -113,12 +125,12 @@ def test_bad_arguments(plan, tmp_path):
         reproduce(tmp_path, manifest_path=plan, experiments=["fig10"])
 
 
-def test_a_failed_pid_tuning_is_reported_and_the_rest_runs(plan, tmp_path):
+def test_a_failed_tuning_is_reported_and_the_rest_runs(plan, tmp_path):
     text = plan.read_text().replace('[controllers.pid]\nkind = "pid"\nsettling_time_s = 0.3',
                                     '[controllers.pid]\nkind = "pid"\nsettling_time_s = 0.3\nfilter_ratio = -1.0')
     plan.write_text(text)
     rep = reproduce(tmp_path / "o", manifest_path=plan, jobs=1, show_progress=False, experiments=["step_y"])
-    assert rep.pid_tuning is None and "filter_ratio" in rep.pid_tuning_failure
+    assert rep.tuning is None and "filter_ratio" in rep.tuning_failure
     assert rep.outcomes["step_y"]["pid"].failure is not None
     assert rep.outcomes["step_y"]["proposed"].failure is None
     report = (tmp_path / "o" / "report.md").read_text()

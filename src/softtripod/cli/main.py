@@ -51,6 +51,7 @@ COMMANDS = {
     "emulate": ("softtripod.cli.emulate", "run a virtual robot: servo board and motion capture"),
     "robot": ("softtripod.cli.robot", "run a controller on a real (or emulated) robot"),
     "reduce": ("softtripod.cli.reduce", "build the reduced-order FEM tripod and its validation report"),
+    "tune": ("softtripod.cli.tune", "tune controllers on a step scenario (same optimiser, budget, cost)"),
 }
 
 

@@ -1,8 +1,9 @@
 """The reproduction manifest: which scenario file each experiment of Section VII runs, and with which controllers.
 
 ``scenarios/paper/reproduce.toml`` lists the experiments (each one a scenario file beside it), the
-controller variants (each one a ``[controller]`` table that replaces the scenario's), the
-identification run, the PID tuning, and the overrides of the full and the ``--quick`` runs. It is
+controller variants (each one a ``[controller]`` table that replaces the scenario's, and the
+starting point of its tuning), the identification run, the tuning of every controller, the
+evaluation seeds, and the overrides of the full and the ``--quick`` runs. It is
 loaded strictly with :func:`softtripod.config.from_dict`: unknown keys, wrong types and bad values
 raise :class:`~softtripod.errors.ConfigError` naming the dotted key.
 """
@@ -16,8 +17,8 @@ from typing import Any
 from ..config import from_dict, load_toml
 from ..errors import ConfigError
 
-__all__ = ["EXPERIMENTS", "CONTROLLERS", "METRICS", "IdentificationSpec", "PIDTuningSpec", "ModeSpec",
-           "ExperimentSpec", "Manifest", "load_manifest", "DEFAULT_MANIFEST"]
+__all__ = ["EXPERIMENTS", "CONTROLLERS", "METRICS", "IdentificationSpec", "TuningSpec", "ModeSpec",
+           "EvaluationSpec", "ExperimentSpec", "Manifest", "load_manifest", "DEFAULT_MANIFEST"]
 
 #: The experiments of ``metrics.json``, in the paper's order.
 EXPERIMENTS = ("step_y", "zone1", "zone2", "zone3", "push", "mass", "tracking")
@@ -25,8 +26,8 @@ EXPERIMENTS = ("step_y", "zone1", "zone2", "zone3", "push", "mass", "tracking")
 CONTROLLERS = ("proposed", "proposed_no_compensation", "pid", "adrc", "smc", "proposed_high_gain",
                "proposed_homd", "proposed_hosm")
 #: The metrics of ``metrics.json`` (true P against the reference; None where one does not apply).
-METRICS = ("settling_time_s", "overshoot_mm", "rms_error_mm", "max_error_mm", "recovery_time_s",
-           "steady_state_error_mm", "saturated_fraction")
+METRICS = ("settling_time_s", "overshoot_mm", "itae_mm_s2", "rms_error_mm", "max_error_mm",
+           "recovery_time_s", "steady_state_error_mm", "saturated_fraction")
 
 #: The manifest shipped with the package's scenarios.
 DEFAULT_MANIFEST = Path(__file__).resolve().parents[3] / "scenarios" / "paper" / "reproduce.toml"
@@ -76,30 +77,49 @@ class IdentificationSpec:
 
 
 @dataclasses.dataclass(frozen=True)
-class PIDTuningSpec:
-    """The fair PID tuning (:mod:`softtripod.experiments.pid_tuning`).
+class TuningSpec:
+    """The tuning of every controller variant (:mod:`softtripod.experiments.tuning`).
 
     Parameters
     ----------
     experiment : str
-        The experiment whose run is optimised (the step of Fig. 4).
-    initial_settling_time_s : float
-        Settling time given to the pole-placement rule for the starting point, s.
-    max_evaluations : int
-        Closed-loop runs allowed.
+        The experiment whose scenario is the tuning case (the step of Fig. 4).
+    budget : int
+        Trials per controller (the same for all; >= 2).
+    seeds : list of int
+        Noise seeds of each trial's runs (>= 2, none of them an evaluation seed).
+    sampler_seed : int
+        Seed of the TPE sampler.
+    batch_size : int
+        Trials asked per controller and round.
+    weights : dict
+        Fields of :class:`~softtripod.experiments.tuning.CostWeights` (mm s^2 per unit of each term).
     """
 
     experiment: str = "step_y"
-    initial_settling_time_s: float = 0.5
-    max_evaluations: int = 30
+    budget: int = 20
+    seeds: list[int] = dataclasses.field(default_factory=lambda: [11, 12])
+    sampler_seed: int = 0
+    batch_size: int = 4
+    weights: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
+        from .tuning import CostWeights
+
         if self.experiment not in EXPERIMENTS:
             raise ValueError(f"'experiment' must be one of {', '.join(EXPERIMENTS)}; got {self.experiment!r}")
-        if not self.initial_settling_time_s > 0:
-            raise ValueError(f"'initial_settling_time_s' must be > 0; got {self.initial_settling_time_s!r}")
-        if self.max_evaluations < 4:
-            raise ValueError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
+        if self.budget < 2:
+            raise ValueError(f"'budget' must be >= 2; got {self.budget!r}")
+        if len(set(self.seeds)) < 2 or min(self.seeds) < 0:
+            raise ValueError(f"'seeds' must hold >= 2 distinct seeds >= 0; got {self.seeds!r}")
+        if self.batch_size < 1 or self.sampler_seed < 0:
+            raise ValueError("'batch_size' must be >= 1 and 'sampler_seed' >= 0; got "
+                             f"{self.batch_size!r} and {self.sampler_seed!r}")
+        allowed = [f.name for f in dataclasses.fields(CostWeights)]
+        unknown = sorted(set(self.weights) - set(allowed))
+        if unknown:
+            raise ValueError(f"unknown cost weight 'weights.{unknown[0]}' (allowed: {', '.join(allowed)})")
+        CostWeights(**self.weights)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,15 +136,22 @@ class ModeSpec:
         experiment -> controllers to run (default: the experiment's list).
     excitation_duration_s : float, optional
         Length of the excitation run, s (default: the signal's).
-    max_evaluations : int, optional
-        Budget of the PID tuning (default: [pid_tuning]'s).
+    budget : int, optional
+        Trials per controller of the tuning (default: [tuning]'s).
+    tuned : str, optional
+        A tuned-parameters file (relative to the manifest) whose tables are used instead of
+        tuning (:mod:`softtripod.tuned`).
+    evaluation_seeds : list of int, optional
+        Noise seeds of the evaluation runs (default: [evaluation]'s).
     """
 
     plant: dict[str, Any] = dataclasses.field(default_factory=dict)
     durations_s: dict[str, float] = dataclasses.field(default_factory=dict)
     controllers: dict[str, list[str]] = dataclasses.field(default_factory=dict)
     excitation_duration_s: float | None = None
-    max_evaluations: int | None = None
+    budget: int | None = None
+    tuned: str | None = None
+    evaluation_seeds: list[int] | None = None
 
     def __post_init__(self):
         for key in (*self.durations_s, *self.controllers):
@@ -139,8 +166,30 @@ class ModeSpec:
                 raise ValueError(f"'controllers.{key}' names unknown controller {bad[0]!r}")
         if self.excitation_duration_s is not None and not self.excitation_duration_s > 0:
             raise ValueError(f"'excitation_duration_s' must be > 0; got {self.excitation_duration_s!r}")
-        if self.max_evaluations is not None and self.max_evaluations < 4:
-            raise ValueError(f"'max_evaluations' must be >= 4; got {self.max_evaluations!r}")
+        if self.budget is not None and self.budget < 2:
+            raise ValueError(f"'budget' must be >= 2; got {self.budget!r}")
+        if self.budget is not None and self.tuned is not None:
+            raise ValueError("give 'budget' (tune) or 'tuned' (use a tuned file), not both")
+        if self.evaluation_seeds is not None:
+            EvaluationSpec(self.evaluation_seeds)
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluationSpec:
+    """How the tuned controllers are scored.
+
+    Parameters
+    ----------
+    seeds : list of int
+        Noise seeds: every experiment runs once per seed and controller (>= 1 distinct seeds >= 0,
+        none of them a tuning seed); the report gives each metric's mean and 95 % interval.
+    """
+
+    seeds: list[int] = dataclasses.field(default_factory=lambda: [1, 2, 3, 4, 5])
+
+    def __post_init__(self):
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
+            raise ValueError(f"'seeds' must hold distinct seeds >= 0; got {self.seeds!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,8 +231,10 @@ class Manifest:
         One entry per name of :data:`EXPERIMENTS`.
     controllers : dict of str to dict
         Controller variant -> its ``[controller]`` table (kind and settings).
-    pid_tuning : PIDTuningSpec
-        How the PID is tuned.
+    tuning : TuningSpec
+        How every controller is tuned.
+    evaluation : EvaluationSpec
+        The noise seeds of the scored runs.
     full, quick : ModeSpec
         Overrides of the two modes.
     description : str
@@ -193,7 +244,8 @@ class Manifest:
     identification: IdentificationSpec
     experiments: dict[str, ExperimentSpec]
     controllers: dict[str, dict[str, Any]]
-    pid_tuning: PIDTuningSpec = dataclasses.field(default_factory=PIDTuningSpec)
+    tuning: TuningSpec = dataclasses.field(default_factory=TuningSpec)
+    evaluation: EvaluationSpec = dataclasses.field(default_factory=EvaluationSpec)
     full: ModeSpec = dataclasses.field(default_factory=ModeSpec)
     quick: ModeSpec = dataclasses.field(default_factory=ModeSpec)
     description: str = ""
@@ -217,8 +269,11 @@ class Manifest:
                 raise ValueError(f"unknown controller {name!r} (allowed: {', '.join(CONTROLLERS)})")
             if not isinstance(table, dict) or "kind" not in table:
                 raise ValueError(f"[controllers.{name}] needs a 'kind'")
-        if "pid" in names and self.controllers["pid"].get("kind") != "pid":
-            raise ValueError("[controllers.pid] must have kind = \"pid\" (its gains are tuned)")
+        for mode in (self.full, self.quick):
+            shared = sorted(set(self.evaluation_seeds(mode is self.quick)) & set(self.tuning.seeds))
+            if shared:
+                raise ValueError(f"seed {shared[0]} is both a tuning and an evaluation seed (no "
+                                 "controller may be scored on the runs it was tuned on)")
 
     def path(self, relative: str) -> Path:
         """A file named in the manifest, resolved from the manifest's directory."""
@@ -228,6 +283,11 @@ class Manifest:
     def mode(self, quick: bool) -> ModeSpec:
         """The overrides of the quick or the full mode."""
         return self.quick if quick else self.full
+
+    def evaluation_seeds(self, quick: bool) -> list[int]:
+        """Noise seeds of the evaluation runs in this mode."""
+        seeds = self.mode(quick).evaluation_seeds
+        return list(self.evaluation.seeds if seeds is None else seeds)
 
     def controllers_for(self, experiment: str, quick: bool) -> list[str]:
         """Controllers run on ``experiment`` in this mode."""
@@ -258,6 +318,10 @@ def load_manifest(path: str | Path = DEFAULT_MANIFEST) -> Manifest:
     for exp, spec in manifest.experiments.items():
         if not manifest.path(spec.scenario).exists():
             raise ConfigError(f"{path}: 'experiments.{exp}.scenario': no file {spec.scenario!r}")
+    for name in ("full", "quick"):
+        tuned = getattr(manifest, name).tuned
+        if tuned is not None and not manifest.path(tuned).exists():
+            raise ConfigError(f"{path}: '{name}.tuned': no file {tuned!r}")
     if not manifest.path(manifest.identification.scenario).exists():
         raise ConfigError(f"{path}: 'identification.scenario': no file {manifest.identification.scenario!r}")
     return manifest

@@ -1,9 +1,10 @@
 """The reproduction report (``report.md`` and ``report.html``) written from a :class:`Reproduction`.
 
 It puts the paper's claims beside the measured numbers, one figure per paper figure (position
-errors over time, the paper's layout), the identification and PID-tuning records, the estimator
-comparison, every run's metrics, and the settings. Nothing in it is typed by hand: every number
-comes from the runs of this reproduction.
+errors over time, the paper's layout), the identification record, the tuned parameters of every
+controller, the estimator comparison, every run's metrics with 95 % intervals over the seeds, and
+the settings. Nothing in it is typed by hand: every number comes from the runs of this
+reproduction.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from .claims import evaluate_claims, settling_ratio
 from .manifest import EXPERIMENTS, METRICS
 from .report import fmt, metrics_table, write_report
 
-__all__ = ["estimator_ranking", "headline", "report_blocks", "write_paper_report"]
+__all__ = ["estimator_ranking", "headline", "report_blocks", "write_paper_report",
+           "tuned_parameters_table", "intervals_table"]
 
 _ESTIMATORS = ("proposed_high_gain", "proposed_homd", "proposed_hosm", "adrc")
 
@@ -60,7 +62,7 @@ def headline(metrics: dict) -> list[str]:
         ratio = settling_ratio(metrics)
         lines.append(f"Step on y (10 mm, band 0.5 mm): controller (10) settles in {fmt(ts_p)} s, the tuned "
                      f"PID in {fmt(ts_pid)} s (ratio PID/(10): {fmt(ratio)}; the paper: about 1.0 s vs "
-                     f"0.4 s, ratio 2.5). A dash means the run did not settle within its duration.")
+                     f"0.4 s, ratio 2.5). Means over the evaluation seeds; a dash: not settled in every seed.")
     zones = [get(f"zone{k}", "proposed", "settling_time_s") for k in (1, 2, 3)]
     if any(f"zone{k}" in metrics for k in (1, 2, 3)):
         lines.append("Zones 1-3: settling times " + ", ".join(fmt(z) for z in zones) + " s (claim: <= 1 s).")
@@ -144,23 +146,84 @@ def _reach_blocks(rep) -> list:
     return blocks
 
 
+def tuned_parameters_table(tuned: dict) -> tuple[list, list]:
+    """(header, rows) of the tuned parameters: one row per variant.
+
+    Parameters
+    ----------
+    tuned : dict
+        A tuned-parameters file as read from TOML (``controllers`` and optional ``tuning``).
+    """
+    from .tuning import parameter_space
+
+    result = tuned.get("tuning", {}).get("result", {})
+    rows = []
+    for name, table in tuned["controllers"].items():
+        keys = [p.key for p in parameter_space(table, name=name)]
+        values = {k: table.get(k) if "." not in k else table.get("differentiator", {}).get(k.split(".")[1])
+                  for k in keys}
+        method = table.get("differentiator", {}).get("method")
+        cost = result.get(name, {})
+        rows.append([name, table["kind"] + (f" ({method})" if method else ""),
+                     ", ".join(f"{k} = {fmt(v)}" for k, v in values.items()),
+                     fmt(cost.get("initial_mm_s2")), fmt(cost.get("best_mm_s2")),
+                     fmt(cost.get("itae_mm_s2")), fmt(cost.get("saturated_fraction")),
+                     fmt(cost.get("chatter_rad_s"))])
+    header = ["variant", "kind", "tuned parameters (s, mm/s^3, mm/s^2, mm)", "cost at start (mm s^2)",
+              "tuned cost (mm s^2)", "ITAE (mm s^2)", "saturated", "chatter (rad/s)"]
+    return header, rows
+
+
 def _tuning_blocks(rep) -> list:
-    tuning = rep.pid_tuning
-    if rep.pid_tuning_failure:
-        return [("h", 2, "PID tuning"),
-                ("p", f"The tuning failed ({rep.pid_tuning_failure}); the PID ran with the gains of its "
-                      "pole-placement rule.")]
-    if tuning is None:
+    blocks = [("h", 2, "Tuning of every controller")]
+    if rep.tuning_failure:
+        return blocks + [("p", f"The tuning failed ({rep.tuning_failure}); every variant ran with its "
+                               "starting table.")]
+    path = rep.out_dir / "tuned.toml"
+    if not path.exists():
         return []
-    g, g0 = tuning.gains, tuning.initial_gains
-    return [("h", 2, "PID tuning"),
-            ("p", "The PID (per axis, decoupled by the nominal B^-1, filtered derivative, anti-windup) "
-                  f"gets the gains minimising the ITAE of the {rep.manifest.pid_tuning.experiment} run itself "
-                  "(same plant, servo, sensor and noise seed), by Nelder-Mead over log gains from the "
-                  f"pole-placement rule ({tuning.evaluations} closed-loop runs)."),
-            ("table", ["", "Kp (1/s^2)", "Ki (1/s^3)", "Kd (1/s)", "ITAE (mm s^2)"],
-             [["start (rule)", fmt(g0["Kp"]), fmt(g0["Ki"]), fmt(g0["Kd"]), fmt(tuning.initial_cost)],
-              ["tuned", fmt(g["Kp"]), fmt(g["Ki"]), fmt(g["Kd"]), fmt(tuning.cost)]])]
+    tuned = load_toml(path)
+    meta = tuned.get("tuning", {})
+    source = ("tuned in this run" if rep.tuning is not None else
+              f"loaded from {rep.manifest.mode(rep.quick).tuned} (shipped, not re-tuned in this mode)")
+    weights = meta.get("weights", {})
+    blocks.append(("p", f"Every variant {source}: the same optimiser ({meta.get('sampler', '?')}, seed "
+                        f"{meta.get('sampler_seed', '?')}), the same budget ({meta.get('budget', '?')} trials "
+                        f"of {meta.get('runs_per_trial', '?')} runs, noise seeds {meta.get('seeds', '?')}), the "
+                        f"same cost on the same case ({meta.get('case', '?')}): ITAE + "
+                        f"{fmt(weights.get('saturation'))} x fraction of samples at a servo limit + "
+                        f"{fmt(weights.get('chatter'))} x mean |du/dt| (rad/s). Scored below on other "
+                        f"seeds ({', '.join(map(str, rep.seeds))}) and on the other experiments."))
+    header, rows = tuned_parameters_table(tuned)
+    blocks.append(("table", header, rows))
+    return blocks
+
+
+def intervals_table(intervals: dict, metric_names, experiments=None) -> tuple[list, list]:
+    """(header, rows): each metric as "mean +- 95 % half-width" over the seeds, per run.
+
+    A metric that some seeds lack (a run that did not settle or failed) shows the count of seeds
+    that have it, e.g. "0.62 +- 0.05 (3/5)".
+
+    Parameters
+    ----------
+    intervals : dict
+        ``intervals[experiment][controller][metric]`` from
+        :func:`~softtripod.experiments.seed_stats.summarise_seeds`.
+    metric_names : sequence of str
+        Columns, in order.
+    experiments : sequence of str, optional
+        Rows' experiments, in order (default: the mapping's).
+    """
+    def cell(stat) -> str:
+        if not stat or stat["mean"] is None:
+            return "-"
+        text = fmt(stat["mean"]) + ("" if stat["half_width"] is None else f" +- {fmt(stat['half_width'], 2)}")
+        return text if stat["n"] == stat["of"] else f"{text} ({stat['n']}/{stat['of']})"
+
+    rows = [[exp, ctrl, *(cell(stats_.get(m)) for m in metric_names)]
+            for exp in experiments or list(intervals) for ctrl, stats_ in intervals.get(exp, {}).items()]
+    return ["experiment", "controller", *metric_names], rows
 
 
 def _estimator_blocks(metrics: dict) -> list:
@@ -228,7 +291,11 @@ def report_blocks(rep, figures: dict) -> list:
     blocks += _tuning_blocks(rep)
     blocks += _estimator_blocks(metrics)
     blocks.append(("h", 2, "All runs"))
-    header, rows = metrics_table(metrics, METRICS, experiments=[e for e in EXPERIMENTS if e in metrics])
+    blocks.append(("p", f"Mean +- 95 % confidence half-width (Student's t) over the evaluation seeds "
+                        f"{', '.join(map(str, rep.seeds))}; every metric is true P against the reference. "
+                        "(k/n): only k of the n seeds have the metric (the others did not settle or failed). "
+                        "Figures show the first seed."))
+    header, rows = intervals_table(rep.intervals, METRICS, [e for e in EXPERIMENTS if e in rep.intervals])
     blocks.append(("table", header, rows))
     failures = [(o.experiment, o.controller, o.failure) for runs in rep.outcomes.values()
                 for o in runs.values() if o.failure]

@@ -7,12 +7,16 @@ The pipeline is data-driven (:mod:`softtripod.experiments.manifest`):
    differentiated (HOMD) and [A_v, A_p, B] fitted by least squares (:func:`identify`). The model is
    compared with the paper's printed one and with the FEM-condensed one (Section III-B), and it is
    the nominal model of every controller in the experiments, as in the paper;
-2. the PID baseline is tuned on the step of Fig. 4 (:mod:`softtripod.experiments.pid_tuning`);
-3. each experiment's scenario runs once per controller variant (the variant's table replaces the
-   scenario's [controller]; ``--quick`` merges the [quick] overrides: coarse mesh, shorter runs,
-   fewer variants), in worker processes;
-4. metrics (true P against the reference) go to ``metrics.json``, each run's log to
-   ``runs/<experiment>/<controller>.csv``; :mod:`softtripod.experiments.paper_report` draws the
+2. every controller variant is tuned on the step of Fig. 4 with its own noise seeds, the same
+   optimiser, budget and cost for all (:mod:`softtripod.experiments.tuning`; ``--quick`` loads the
+   shipped ``tuned.toml`` instead);
+3. each experiment's scenario runs once per tuned variant and evaluation seed (fresh seeds: no
+   variant is scored on a run it was tuned on; the variant's table replaces the scenario's
+   [controller]; ``--quick`` merges the [quick] overrides: coarse mesh, shorter runs, fewer
+   variants, fewer seeds), in worker processes;
+4. metrics (true P against the reference) go to ``metrics.json`` (means over the seeds) and
+   ``metrics_seeds.json`` (every seed, 95 % intervals), each run's log to
+   ``runs/<experiment>/<controller>.csv`` (first seed; ``<controller>.seed<k>.csv`` the others); :mod:`softtripod.experiments.paper_report` draws the
    figures and writes the report.
 
 A run that fails (a diverged simulation, gains rejected by the controller, any exception in a worker)
@@ -34,9 +38,10 @@ import numpy as np
 
 from .._io import atomic_path, atomic_write
 from ..config import from_dict, load_toml
-from ..errors import ConfigError, SofttripodError, UnstableGainsError
+from ..errors import ConfigError, SofttripodError
 from ..simulation import metrics as _metrics
 from .manifest import DEFAULT_MANIFEST, EXPERIMENTS, METRICS, Manifest, load_manifest
+from .seed_stats import summarise_seeds
 
 __all__ = ["RunSpec", "RunOutcome", "IdentificationOutcome", "Reproduction", "scenario_table",
            "experiment_metrics", "execute_run", "run_identification", "reproduce"]
@@ -56,6 +61,8 @@ class RunSpec:
         Directory that relative paths in ``data`` start from.
     log_path : str or None
         Where to write the run's CSV log.
+    seed : int or None
+        The evaluation noise seed (set in ``data``).
     """
 
     experiment: str
@@ -63,6 +70,7 @@ class RunSpec:
     data: dict
     base_dir: str
     log_path: str | None = None
+    seed: int | None = None
 
 
 @dataclasses.dataclass
@@ -85,6 +93,8 @@ class RunOutcome:
         Wall-clock time of the run, s.
     failure : str or None
         The error message if the run failed (then the arrays are empty and metrics null).
+    seed : int or None
+        The evaluation noise seed.
     """
 
     experiment: str
@@ -95,6 +105,7 @@ class RunOutcome:
     events: list
     wall_s: float
     failure: str | None = None
+    seed: int | None = None
 
 
 @dataclasses.dataclass
@@ -138,36 +149,44 @@ class Reproduction:
     quick : bool
         Whether it was the reduced run.
     manifest : Manifest
-        The plan.
+        The plan, its controller tables replaced by the tuned ones.
     identification : IdentificationOutcome
         The identification stage.
-    pid_tuning : PIDTuning or None
-        The PID tuning (None if no experiment runs the PID).
+    tuning : Tuning or None
+        The tuning of every variant (None when the mode's tuned file was used, or it failed).
     outcomes : dict
-        ``outcomes[experiment][controller] = RunOutcome``.
+        ``outcomes[experiment][controller] = RunOutcome`` of the first evaluation seed.
     metrics : dict
-        ``metrics[experiment][controller][metric]`` (the content of metrics.json).
+        ``metrics[experiment][controller][metric]``: the mean over the evaluation seeds (None
+        unless every seed has a value), the content of metrics.json.
     controller_model_path : Path
         The nominal model given to the controllers.
     wall_s : float
         Total wall-clock time, s.
-    pid_tuning_failure : str or None
-        Why the PID tuning failed, if it did (the PID then runs with its rule's gains).
+    tuning_failure : str or None
+        Why the tuning failed, if it did (the variants then run with their starting tables).
     reach : dict or None
         :func:`reference_reach` of the experiments (None when their plant is not the FEM tripod).
+    intervals : dict
+        ``intervals[experiment][controller][metric]`` = :func:`summarise_seeds`'s mean, 95 %
+        half-width and count over the seeds.
+    seeds : list of int
+        The evaluation seeds.
     """
 
     out_dir: Path
     quick: bool
     manifest: Manifest
     identification: IdentificationOutcome
-    pid_tuning: object
+    tuning: object
     outcomes: dict
     metrics: dict
     controller_model_path: Path
     wall_s: float
-    pid_tuning_failure: str | None = None
+    tuning_failure: str | None = None
     reach: dict | None = None
+    intervals: dict = dataclasses.field(default_factory=dict)
+    seeds: list = dataclasses.field(default_factory=list)
 
 
 def _merge(base: dict, override: dict) -> dict:
@@ -181,7 +200,7 @@ def _merge(base: dict, override: dict) -> dict:
 
 
 def scenario_table(manifest: Manifest, experiment: str, controller: str | None, model_path,
-                   quick: bool, pid_gains: dict | None = None) -> dict:
+                   quick: bool) -> dict:
     """The scenario table of one run: the experiment's file with the mode's and the variant's overrides.
 
     Parameters
@@ -196,8 +215,6 @@ def scenario_table(manifest: Manifest, experiment: str, controller: str | None, 
         The controllers' nominal model (absolute path or "paper"); None keeps the scenario's.
     quick : bool
         Apply the [quick] overrides (else [full]).
-    pid_gains : dict, optional
-        ``Kp``, ``Ki``, ``Kd`` (1/s^2, 1/s^3, 1/s) for the PID variant.
     """
     spec = manifest.experiments[experiment]
     data = load_toml(manifest.path(spec.scenario))
@@ -206,10 +223,7 @@ def scenario_table(manifest: Manifest, experiment: str, controller: str | None, 
     if experiment in mode.durations_s:
         data.setdefault("run", {})["duration_s"] = mode.durations_s[experiment]
     if controller is not None:
-        table = copy.deepcopy(manifest.controllers[controller])
-        if pid_gains is not None and table.get("kind") == "pid":
-            table.update({k: float(v) for k, v in pid_gains.items()})
-        data["controller"] = table
+        data["controller"] = copy.deepcopy(manifest.controllers[controller])
         data.pop("differentiator", None)
     if model_path is not None:
         data["model"] = {"source": str(model_path)}
@@ -229,14 +243,18 @@ def experiment_metrics(result) -> dict:
     Notes
     -----
     For a permanent mass the recovery time is counted from the moment the mass is added (there is
-    no release); for a push, from the release. Settling time and overshoot apply to set-point
-    references only, as in :meth:`~softtripod.simulation.record.RunResult.metrics`.
+    no release); for a push, from the release. Settling time, overshoot and the ITAE (from the last
+    step, mm s^2, the tuning's measure) apply to step references only, as in
+    :meth:`~softtripod.simulation.record.RunResult.metrics`.
     """
     from .scenario import scenario_metrics
+    from .tuning import itae
 
     base = scenario_metrics(result)
     out = {key: base.get(key) for key in METRICS}
     meta = result.meta
+    if meta.get("step_times"):
+        out["itae_mm_s2"] = _metrics.to_json_value(itae(result.t, result.error, float(meta["step_times"][-1])))
     if not meta.get("release_times") and meta.get("disturbance_start_s") is not None:
         out["recovery_time_s"] = _metrics.to_json_value(_metrics.recovery_time(
             result.t, result.error, float(meta["disturbance_start_s"]), meta.get("band_mm", 0.5)))
@@ -272,13 +290,13 @@ def execute_run(spec: RunSpec) -> RunOutcome:
     except Exception as exc:  # noqa: BLE001 - one broken run must not lose the others' results
         return RunOutcome(spec.experiment, spec.controller, empty, np.zeros(0), np.zeros((0, 3)),
                           _events(spec.data), time.perf_counter() - tic,
-                          failure=f"{type(exc).__name__}: {exc}")
+                          failure=f"{type(exc).__name__}: {exc}", seed=spec.seed)
     if spec.log_path is not None:
         Path(spec.log_path).parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(spec.log_path) as tmp:
             result.to_csv(tmp)
     return RunOutcome(spec.experiment, spec.controller, experiment_metrics(result), result.t.copy(),
-                      result.error.copy(), _events(spec.data), time.perf_counter() - tic)
+                      result.error.copy(), _events(spec.data), time.perf_counter() - tic, seed=spec.seed)
 
 
 def run_identification(manifest: Manifest, out_dir: Path, quick: bool) -> IdentificationOutcome:
@@ -366,35 +384,43 @@ def _controller_model(manifest: Manifest, ident: IdentificationOutcome, out_dir:
     return path
 
 
-def _tune_job(manifest: Manifest, model_path: str, quick: bool, out_dir: str):
-    """Tune the PID in a worker: every evaluation is a closed-loop run of the tuning experiment."""
-    from ..control.pid import pid_gains_from_settling
-    from .pid_tuning import itae, tune_pid
-    from .scenario import Scenario, run_scenario
+def _tune_job(manifest: Manifest, names, model_path: str, quick: bool, out_dir: str, map_fn=map):
+    """Tune every controller variant on the tuning experiment (or load the mode's tuned file).
 
-    spec = manifest.pid_tuning
-    budget = manifest.mode(quick).max_evaluations or spec.max_evaluations
-    base_dir = str(manifest.path(manifest.experiments[spec.experiment].scenario).parent)
+    Every variant of the plan gets the same budget and cost on the same case
+    (:func:`~softtripod.experiments.tuning.tune_controllers`), its runs evaluated through
+    ``map_fn(fn, items)`` (the semantics of ``list(map(fn, items))``). Writes ``tuned.toml`` (the
+    tuned tables, :mod:`softtripod.tuned`) and ``tuning.json`` (every trial) into ``out_dir``.
 
-    def cost(gains: dict) -> float:
-        data = scenario_table(manifest, spec.experiment, "pid", model_path, quick, gains)
-        try:
-            result = run_scenario(Scenario.from_dict(data, base_dir=base_dir))
-        except ConfigError as exc:
-            # The factory reports gains that fail its stability check as a ConfigError.
-            if isinstance(exc.__cause__, UnstableGainsError):
-                raise UnstableGainsError(str(exc)) from exc
-            raise
-        steps = result.meta.get("step_times") or (0.0,)
-        return itae(result.t, result.error, float(steps[-1]))
+    Returns
+    -------
+    (dict, Tuning or None)
+        Variant -> tuned ``[controller]`` table, and the tuning (None when the mode's ``tuned``
+        file was loaded instead).
+    """
+    from ..tuned import load_tuned, save_tuned
+    from .tuning import CostWeights, tune_controllers
 
-    rule = pid_gains_from_settling(spec.initial_settling_time_s)
-    initial = {k: float(np.mean(rule[k])) for k in ("Kp", "Ki", "Kd")}
-    tuning = tune_pid(cost, initial, max_evaluations=budget)
-    with atomic_write(Path(out_dir) / "pid_tuning.json") as fh:
-        json.dump({**tuning.to_dict(), "history": [{"gains": g, "itae_mm_s2": c} for g, c in tuning.history]},
+    spec = manifest.tuning
+    mode = manifest.mode(quick)
+    if mode.tuned is not None:
+        tables = load_tuned(manifest.path(mode.tuned))
+        missing = [n for n in names if n not in tables]
+        if missing:
+            raise ConfigError(f"{manifest.path(mode.tuned)} has no [controllers.{missing[0]}]")
+        save_tuned(load_toml(manifest.path(mode.tuned)), Path(out_dir) / "tuned.toml")
+        return {n: tables[n] for n in names}, None
+    scenario = scenario_table(manifest, spec.experiment, None, model_path, quick)
+    base_dir = manifest.path(manifest.experiments[spec.experiment].scenario).parent
+    tuning = tune_controllers(scenario, base_dir, {n: manifest.controllers[n] for n in names},
+                              mode.budget or spec.budget, spec.seeds, spec.sampler_seed,
+                              spec.batch_size, CostWeights(**spec.weights), map_fn=map_fn)
+    save_tuned(tuning.to_toml_dict(), Path(out_dir) / "tuned.toml")
+    with atomic_write(Path(out_dir) / "tuning.json") as fh:
+        json.dump({name: {"params": t.params, "cost_mm_s2": t.cost, "initial_cost_mm_s2": t.initial_cost,
+                          "history": t.history} for name, t in tuning.controllers.items()},
                   fh, indent=2)
-    return tuning
+    return tuning.tables(), tuning
 
 
 def _pool(jobs: int):
@@ -546,32 +572,47 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         check_resources(manifest, chosen, quick, hint="; --force runs it anyway")
     out_dir = Path(out_dir).resolve()
     (out_dir / "runs").mkdir(parents=True, exist_ok=True)
-    plan = [(exp, ctrl) for exp in chosen for ctrl in manifest.controllers_for(exp, quick)]
-    needs_pid = any(ctrl == "pid" for _, ctrl in plan)
-    bar = tqdm(total=1 + int(needs_pid) + len(plan), desc="identification", unit="run",
+    seeds = manifest.evaluation_seeds(quick)
+    plan = [(exp, ctrl, seed) for exp in chosen for ctrl in manifest.controllers_for(exp, quick)
+            for seed in seeds]
+    names = [c for c in manifest.controllers if any(c == ctrl for _, ctrl, _ in plan)]
+    bar = tqdm(total=2 + len(plan), desc="identification", unit="run",
                disable=not show_progress, dynamic_ncols=True)
     ident = run_identification(manifest, out_dir, quick)
     bar.update(1)
     model_path = _controller_model(manifest, ident, out_dir)
-
-    def spec_of(exp: str, ctrl: str, gains=None) -> RunSpec:
-        data = scenario_table(manifest, exp, ctrl, model_path, quick, gains)
-        base = str(manifest.path(manifest.experiments[exp].scenario).parent)
-        return RunSpec(exp, ctrl, data, base, str(out_dir / "runs" / exp / f"{ctrl}.csv"))
-
-    outcomes: dict = {exp: {} for exp in chosen}
-    done_keys: dict = {}
-    pending_pid = [(exp, ctrl) for exp, ctrl in plan if ctrl == "pid"]
-    first = [spec_of(exp, ctrl) for exp, ctrl in plan if ctrl != "pid"]
     pool = _pool(jobs)
     tuning = None
     tuning_failure = None
+    bar.set_description("tuning")
+    try:
+        map_fn = map if pool is None else (lambda fn, items: list(pool.map(fn, items)))
+        tables, tuning = _tune_job(manifest, names, str(model_path), quick, str(out_dir), map_fn)
+    except Exception as exc:  # noqa: BLE001 - the variants then run with their starting tables
+        tables, tuning_failure = {}, f"{type(exc).__name__}: {exc}"
+    bar.update(1)
+    evaluated = dataclasses.replace(manifest, controllers={**manifest.controllers, **tables})
+    evaluated.base_dir = manifest.base_dir
 
-    def gains_of(tuned) -> dict | None:
-        return None if tuned is None else tuned.gains
+    def spec_of(exp: str, ctrl: str, seed: int) -> RunSpec:
+        # Fresh noise seeds (none a tuning seed); the first one's log keeps the plain name.
+        data = scenario_table(evaluated, exp, ctrl, model_path, quick)
+        data["run"]["seed"] = seed
+        if "seed" in data.get("sensor", {}):
+            data["sensor"]["seed"] = seed
+        log = f"{ctrl}.csv" if seed == seeds[0] else f"{ctrl}.seed{seed}.csv"
+        base = str(manifest.path(manifest.experiments[exp].scenario).parent)
+        return RunSpec(exp, ctrl, data, base, str(out_dir / "runs" / exp / log), seed)
+
+    outcomes: dict = {exp: {} for exp in chosen}
+    seed_metrics: dict = {exp: {} for exp in chosen}
+    done_keys: dict = {}
+    first = [spec_of(exp, ctrl, seed) for exp, ctrl, seed in plan]
 
     def record(outcome: RunOutcome, key: str) -> None:
-        outcomes[outcome.experiment][outcome.controller] = outcome
+        if outcome.seed == seeds[0]:
+            outcomes[outcome.experiment][outcome.controller] = outcome
+        seed_metrics[outcome.experiment].setdefault(outcome.controller, {})[outcome.seed] = outcome.metrics
         done_keys.setdefault(key, outcome)
         bar.set_postfix_str(f"{outcome.experiment}/{outcome.controller}")
         bar.update(1)
@@ -584,27 +625,19 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         if source and spec.log_path and Path(source).exists():
             Path(spec.log_path).parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(source, spec.log_path)
-        return dataclasses.replace(original, experiment=spec.experiment, controller=spec.controller)
+        return dataclasses.replace(original, experiment=spec.experiment, controller=spec.controller,
+                                   seed=spec.seed)
 
     bar.set_description("experiments")
     try:
         if pool is None:
-            if needs_pid:
-                try:
-                    tuning = _tune_job(manifest, str(model_path), quick, str(out_dir))
-                except Exception as exc:  # noqa: BLE001 - the PID then runs with its rule's gains
-                    tuning_failure = f"{type(exc).__name__}: {exc}"
-                bar.update(1)
-            queue = first + [spec_of(e, c, gains_of(tuning)) for e, c in pending_pid]
-            for spec in queue:
+            for spec in first:
                 key = _dedupe_key(spec)
                 origin_logs.setdefault(key, spec.log_path)
                 record(duplicate(spec, done_keys[key]) if key in done_keys else execute_run(spec), key)
         else:
             futures = {}
             waiting = {}
-            if needs_pid:
-                futures[pool.submit(_tune_job, manifest, str(model_path), quick, str(out_dir))] = None
             for spec in first:
                 key = _dedupe_key(spec)
                 if key in waiting:
@@ -616,18 +649,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
             while futures:
                 finished, _ = cf.wait(list(futures), return_when=cf.FIRST_COMPLETED)
                 for future in finished:
-                    item = futures.pop(future)
-                    if item is None:
-                        try:
-                            tuning = future.result()
-                        except Exception as exc:  # noqa: BLE001 - the PID then runs with its rule's gains
-                            tuning_failure = f"{type(exc).__name__}: {exc}"
-                        bar.update(1)
-                        for exp, ctrl in pending_pid:
-                            spec = spec_of(exp, ctrl, gains_of(tuning))
-                            futures[pool.submit(execute_run, spec)] = (spec, _dedupe_key(spec))
-                        continue
-                    spec, key = item
+                    spec, key = futures.pop(future)
                     outcome = future.result()
                     record(outcome, key)
                     for twin in waiting.get(key, []):
@@ -636,16 +658,21 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         if pool is not None:
             pool.shutdown(cancel_futures=True)
         bar.close()
-    metrics = {exp: {ctrl: outcomes[exp][ctrl].metrics for ctrl in manifest.controllers_for(exp, quick)
-                     if ctrl in outcomes[exp]} for exp in chosen}
+    per_seed = {exp: {ctrl: [seed_metrics[exp][ctrl][s] for s in seeds]
+                      for ctrl in manifest.controllers_for(exp, quick) if ctrl in seed_metrics[exp]}
+                for exp in chosen}
+    metrics, intervals = summarise_seeds(per_seed)
     with atomic_write(out_dir / "metrics.json") as fh:
         json.dump(metrics, fh, indent=2, allow_nan=False)
+    with atomic_write(out_dir / "metrics_seeds.json") as fh:
+        json.dump({"seeds": seeds, "runs": per_seed, "intervals": intervals}, fh, indent=2,
+                  allow_nan=False)
     try:
         reach = reference_reach(manifest, chosen, quick)
     except (SofttripodError, ValueError) as exc:
         reach = {"error": str(exc)}
-    result = Reproduction(out_dir, quick, manifest, ident, tuning, outcomes, metrics, Path(str(model_path)),
-                          time.perf_counter() - tic, tuning_failure, reach)
+    result = Reproduction(out_dir, quick, evaluated, ident, tuning, outcomes, metrics, Path(str(model_path)),
+                          time.perf_counter() - tic, tuning_failure, reach, intervals, seeds)
     write_paper_report(result)
     return result
 

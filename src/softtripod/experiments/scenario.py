@@ -15,6 +15,7 @@ Tables (every key is checked strictly; an error names the dotted key)::
     [servo]          # ServoConfig (rad, rad/s, s)
     [sensor]         # MotionCaptureConfig (Hz, s, mm); seed defaults to run.seed
     [controller]     # kind = "proposed" | "proposed_no_compensation" | "pid" | "smc" | "adrc", ...
+                     # or from = "tuned.toml", use = "<name>" (softtripod.tuned)
     [differentiator] # optional, same as [controller.differentiator]
     [reference]      # kind = "constant" | "step" | "paper"; relative = true adds P(0)
     [run]            # duration_s, control_rate_hz, dt_s, seed, u0_rad, u_feedback, engine
@@ -345,6 +346,9 @@ class Scenario:
             # parsed alone first: through the ModelConfig | str union an error (e.g. the renamed
             # 'model.drop_mm_per_rad', now lift_mm_per_rad) would not name its key
             from_dict(ModelConfig, data["model"], "model")
+        if isinstance(data, dict) and isinstance(data.get("controller"), dict):
+            from ..tuned import resolve_controller_table
+            data = {**data, "controller": resolve_controller_table(data["controller"], base_dir)}
         scenario = from_dict(cls, data)
         scenario.base_dir = None if base_dir is None else Path(base_dir)
         scenario.check()

@@ -5,7 +5,8 @@ A robot configuration file (``softtripod robot CONFIG.toml``) has the tables ``[
 :mod:`softtripod.hardware.natnet`), ``[loop]`` (:class:`LoopConfig`), ``[reference]``
 (:class:`ReferenceConfig`), ``[servo_model]`` (the replica servo model, a
 :class:`softtripod.simulation.servo.ServoConfig` table) and ``[controller]`` (a table for
-:func:`softtripod.control.factory.build_controller`), plus the top-level key ``model`` ("paper" or
+:func:`softtripod.control.factory.build_controller`, or ``from = "tuned.toml"`` and ``use = "<name>"``
+to load a tuned table, :mod:`softtripod.tuned`), plus the top-level key ``model`` ("paper" or
 the path of a model TOML). Every error names the dotted key (:func:`softtripod.config.from_dict`).
 
 Angles: the driver's limits, step and safe pose are in degrees of the package's servo angle u
@@ -354,9 +355,13 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     ConfigError
         Missing file, bad TOML, unknown key, wrong type or bad value (the message names the key).
     """
+    from ..tuned import resolve_controller_table
+
     path = Path(path)
     data = load_toml(path)
     try:
+        if isinstance(data.get("controller"), dict):
+            data["controller"] = resolve_controller_table(data["controller"], path.resolve().parent)
         config = from_dict(RobotConfig, data)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from exc
