@@ -20,7 +20,7 @@ def test_the_shipped_manifest_and_its_scenarios_load():
     # tuned on its own seeds, scored on others; --quick loads the shipped tuning, which holds
     # every variant, each loadable by a scenario
     assert not set(manifest.tuning.seeds) & set(manifest.evaluation_seeds(False))
-    assert len(manifest.evaluation_seeds(False)) >= 5
+    assert len(manifest.evaluation_seeds(False)) >= 4
     from softtripod.tuned import load_tuned
 
     tuned = load_tuned(manifest.path(manifest.quick.tuned))

@@ -153,6 +153,18 @@ def test_a_rejected_trial_costs_the_failure_cost():
     assert out["cost"] == 123.0 and out["failure"] and out["itae_mm_s2"] is None
 
 
+def test_a_chattering_run_is_stopped_as_failed_and_only_then():
+    item = {"scenario": {**STEP, "controller": VARIANTS["pid"]}, "base_dir": None,
+            "weights": {"abort_chatter_rad_s": 0.0}}
+    free = evaluate_trial(item)
+    assert free["failure"] is None and free["chatter_rad_s"] > 0.2
+    item["weights"] = {"abort_chatter_rad_s": 0.2, "failure_cost": 77.0}
+    stopped = evaluate_trial(item)
+    assert stopped["cost"] == 77.0 and "command chatter" in stopped["failure"]
+    item["weights"] = {"abort_chatter_rad_s": 5 * free["chatter_rad_s"]}
+    assert evaluate_trial(item) == free
+
+
 def test_toml_round_trip_into_a_scenario_and_a_robot_config(tmp_path):
     from softtripod.hardware.config import load_robot_config
 

@@ -33,7 +33,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                              "(default: scenarios/paper/reproduce.toml)")
     parser.add_argument("--controllers", nargs="+", metavar="NAME",
                         help="tune only these variants (default: every table of --from)")
-    parser.add_argument("--budget", type=int, default=20, help="trials per controller (default 20)")
+    parser.add_argument("--budget", type=int, default=8, help="trials per controller (default 8)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[11, 12],
                         help="noise seeds of each trial's runs (default 11 12)")
     parser.add_argument("--sampler-seed", type=int, default=0, help="seed of the TPE sampler (default 0)")

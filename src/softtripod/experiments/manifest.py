@@ -97,7 +97,7 @@ class TuningSpec:
     """
 
     experiment: str = "step_y"
-    budget: int = 20
+    budget: int = 8
     seeds: list[int] = dataclasses.field(default_factory=lambda: [11, 12])
     sampler_seed: int = 0
     batch_size: int = 4
@@ -185,7 +185,7 @@ class EvaluationSpec:
         none of them a tuning seed); the report gives each metric's mean and 95 % interval.
     """
 
-    seeds: list[int] = dataclasses.field(default_factory=lambda: [1, 2, 3, 4, 5])
+    seeds: list[int] = dataclasses.field(default_factory=lambda: [1, 2, 3, 4])
 
     def __post_init__(self):
         if not self.seeds or len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:

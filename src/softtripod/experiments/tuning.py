@@ -13,7 +13,11 @@ with ITAE = :math:`\\int_{t_s}^{T} (t - t_s) \\lVert P - P_r \\rVert dt` (mm s^2
 :math:`t_s`), :math:`f_{sat}` the fraction of command samples at a servo limit and
 :math:`\\overline{|\\dot u|}` the command's total variation per second (rad/s, mean of the three
 axes): chatter. The weights are :class:`CostWeights`. A trial whose gains the factory rejects or
-whose run diverges costs :attr:`CostWeights.failure_cost`.
+whose run diverges costs :attr:`CostWeights.failure_cost`; so does one whose command chatters
+beyond :attr:`CostWeights.abort_chatter_rad_s`, stopped there: on the FEM tripod a chattering
+command multiplies the cost of a step about twentyfold (Newton iterations), and such a trial
+could never win (its chatter term alone is several times a good trial's cost). The stop depends
+on the simulated signals only, so it is as reproducible as the rest.
 
 The first trial of every study is the controller's own table (the starting point); the best trial
 is never worse than it. Trials are asked ``batch_size`` at a time per controller (constant-liar
@@ -35,7 +39,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import ConfigError, SofttripodError
+from ..errors import ConfigError, ResourceLimitError, SofttripodError
 from ..simulation.metrics import error_norm, saturated_fraction
 
 __all__ = ["itae", "Param", "CONTROLLER_SPACES", "DIFFERENTIATOR_SPACES", "CostWeights", "parameter_space",
@@ -113,11 +117,11 @@ CONTROLLER_SPACES: dict[str, tuple[Param, ...]] = {
 }
 #: Differentiator method -> its tuned parameters (keys inside the table's ``differentiator``).
 DIFFERENTIATOR_SPACES: dict[str, tuple[Param, ...]] = {
-    "hosm": (Param("differentiator.L", 300.0, 30000.0),      # mm/s^3, bound on |P'''|
+    "hosm": (Param("differentiator.L", 300.0, 10000.0),      # mm/s^3, bound on |P'''|
              ),
-    "high-gain": (Param("differentiator.epsilon", 0.004, 0.1),   # s
+    "high-gain": (Param("differentiator.epsilon", 0.008, 0.1),   # s, from one frame at 120 Hz
                   ),
-    "homd": (Param("differentiator.epsilon", 0.004, 0.1),        # s
+    "homd": (Param("differentiator.epsilon", 0.008, 0.1),        # s
              Param("differentiator.alpha", 0.7, 0.98, log=False)),   # homogeneity in (2/3, 1)
 }
 #: Explicit values that override a kind's tuned rule parameters (a table with them cannot be tuned).
@@ -134,21 +138,27 @@ class CostWeights:
     ----------
     saturation : float
         mm s^2 per unit fraction of command samples at a servo limit (10: 10 % saturated costs
-        1 mm s^2, about the ITAE of a good 10 mm step).
+        1 mm s^2, about the ITAE of a good 10 mm step, 1.5 mm s^2).
     chatter : float
-        mm s^2 per rad/s of command total variation per second (1: a smooth 10 mm step moves the
-        arms about 0.4 rad in total, 0.2 rad/s over the run; chattering by a servo degree per frame
-        at 120 Hz is about 2 rad/s).
+        mm s^2 per rad/s of command total variation per second (1: a clean 10 mm step on the FEM
+        tripod, arms moving 0.6 rad and the noise-driven dither, scores about 0.8 rad/s;
+        chattering by a servo degree per frame at 120 Hz is 2 rad/s).
     failure_cost : float
         Cost of a trial whose gains are rejected or whose run diverges, mm s^2.
+    abort_chatter_rad_s : float
+        A run is stopped as failed once its command's total variation per second (mean of the
+        axes, from its first 0.5 s on) exceeds this, rad/s (0: never stop). 4 rad/s: about five
+        times that of a clean 10 mm step on the FEM tripod (0.8 rad/s), and a chatter term alone
+        above the whole cost of such a step (about 2.3 mm s^2).
     """
 
     saturation: float = 10.0
     chatter: float = 1.0
     failure_cost: float = 1000.0
+    abort_chatter_rad_s: float = 4.0
 
     def __post_init__(self):
-        for name in ("saturation", "chatter", "failure_cost"):
+        for name in ("saturation", "chatter", "failure_cost", "abort_chatter_rad_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
                     math.isfinite(value) and value >= 0):
@@ -286,6 +296,53 @@ def trial_cost(result, weights: CostWeights) -> dict:
             "cost": float(cost)}
 
 
+def _chatter_guard(controller, bound_rad_s: float):
+    """``controller`` wrapped so that it raises once its command chatters beyond a bound (CostWeights)."""
+    from ..control.base import Controller
+
+    class ChatterGuard(Controller):
+        def __init__(self):
+            self._t0 = self._last = None
+            self._tv = 0.0
+
+        def reset(self, y0, t0: float = 0.0, u0=None) -> None:
+            self._t0 = self._last = None
+            self._tv = 0.0
+            controller.reset(y0, t0, u0)
+
+        def step(self, y, t: float, ref, u_applied) -> np.ndarray:
+            u = np.asarray(controller.step(y, t, ref, u_applied), dtype=float)
+            if self._last is None:
+                self._t0 = float(t)
+            else:
+                self._tv += float(np.abs(u - self._last).mean())
+            self._last = u.copy()
+            elapsed = float(t) - self._t0
+            if elapsed >= 0.5 and self._tv / elapsed > bound_rad_s:
+                raise ResourceLimitError(f"command chatter {self._tv / elapsed:.3g} rad/s above the "
+                                         f"tuning's bound of {bound_rad_s:g} rad/s at t = {float(t):.3f} s")
+            return u
+
+        def diagnostics(self) -> dict:
+            return controller.diagnostics()
+
+        def __getattr__(self, name):
+            return getattr(controller, name)
+
+    return ChatterGuard()
+
+
+def _guarded_scenario(bound_rad_s: float):
+    from .scenario import Scenario
+
+    class GuardedScenario(Scenario):
+        def build_controller(self, model=None):
+            controller = super().build_controller(model)
+            return controller if bound_rad_s <= 0 else _chatter_guard(controller, bound_rad_s)
+
+    return GuardedScenario
+
+
 def evaluate_trial(item: dict) -> dict:
     """One closed-loop run of a trial (the ``fn`` given to ``map_fn``; runs in any worker).
 
@@ -298,14 +355,15 @@ def evaluate_trial(item: dict) -> dict:
     Returns
     -------
     dict
-        :func:`trial_cost`'s terms, plus ``failure`` (None, or the error of rejected gains or a
-        diverged run: then ``cost`` is the failure cost and the terms are None).
+        :func:`trial_cost`'s terms, plus ``failure`` (None, or the error of rejected gains, a
+        diverged or a chatter-stopped run: then ``cost`` is the failure cost and the terms are None).
     """
-    from .scenario import Scenario, run_scenario
+    from .scenario import run_scenario
 
     weights = CostWeights(**item["weights"])
+    scenario_class = _guarded_scenario(weights.abort_chatter_rad_s)
     try:
-        result = run_scenario(Scenario.from_dict(item["scenario"], base_dir=item["base_dir"]))
+        result = run_scenario(scenario_class.from_dict(item["scenario"], base_dir=item["base_dir"]))
         out = trial_cost(result, weights)
         if not math.isfinite(out["cost"]):
             raise FloatingPointError(f"non-finite cost {out}")
