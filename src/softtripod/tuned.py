@@ -48,7 +48,14 @@ def load_tuned(path) -> dict:
 
 
 def save_tuned(data: dict, path) -> None:
-    """Write ``{"tuning": {...}, "controllers": {name: table}}`` atomically (see the module notes).
+    """Write a tuned-parameters file atomically (see the module notes).
+
+    Parameters
+    ----------
+    data : dict
+        ``{"tuning": {...}, "controllers": {name: table}}`` (the ``tuning`` metadata optional).
+    path : str or Path
+        The file to write.
 
     Raises
     ------

@@ -584,16 +584,6 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     pool = _pool(jobs)
     tuning = None
     tuning_failure = None
-    bar.set_description("tuning")
-    try:
-        map_fn = map if pool is None else (lambda fn, items: list(pool.map(fn, items)))
-        tables, tuning = _tune_job(manifest, names, str(model_path), quick, str(out_dir), map_fn)
-    except Exception as exc:  # noqa: BLE001 - the variants then run with their starting tables
-        tables, tuning_failure = {}, f"{type(exc).__name__}: {exc}"
-    bar.update(1)
-    evaluated = dataclasses.replace(manifest, controllers={**manifest.controllers, **tables})
-    evaluated.base_dir = manifest.base_dir
-
     def spec_of(exp: str, ctrl: str, seed: int) -> RunSpec:
         # Fresh noise seeds (none a tuning seed); the first one's log keeps the plain name.
         data = scenario_table(evaluated, exp, ctrl, model_path, quick)
@@ -607,7 +597,6 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     outcomes: dict = {exp: {} for exp in chosen}
     seed_metrics: dict = {exp: {} for exp in chosen}
     done_keys: dict = {}
-    first = [spec_of(exp, ctrl, seed) for exp, ctrl, seed in plan]
 
     def record(outcome: RunOutcome, key: str) -> None:
         if outcome.seed == seeds[0]:
@@ -628,8 +617,18 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         return dataclasses.replace(original, experiment=spec.experiment, controller=spec.controller,
                                    seed=spec.seed)
 
-    bar.set_description("experiments")
     try:
+        bar.set_description("tuning")
+        try:
+            map_fn = map if pool is None else (lambda fn, items: list(pool.map(fn, items)))
+            tables, tuning = _tune_job(manifest, names, str(model_path), quick, str(out_dir), map_fn)
+        except Exception as exc:  # noqa: BLE001 - the variants then run with their starting tables
+            tables, tuning_failure = {}, f"{type(exc).__name__}: {exc}"
+        bar.update(1)
+        evaluated = dataclasses.replace(manifest, controllers={**manifest.controllers, **tables})
+        evaluated.base_dir = manifest.base_dir
+        first = [spec_of(exp, ctrl, seed) for exp, ctrl, seed in plan]
+        bar.set_description("experiments")
         if pool is None:
             for spec in first:
                 key = _dedupe_key(spec)
