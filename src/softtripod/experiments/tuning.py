@@ -39,7 +39,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import ConfigError, ResourceLimitError, SofttripodError
+from ..errors import ConfigError, ParameterError, ResourceLimitError, SofttripodError
 from ..simulation.metrics import error_norm, saturated_fraction
 
 __all__ = ["itae", "Param", "CONTROLLER_SPACES", "DIFFERENTIATOR_SPACES", "CostWeights", "parameter_space",
@@ -510,7 +510,10 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
     Raises
     ------
     ConfigError
-        An unknown kind or method, a bad space, a base scenario that does not load, a scenario without a step reference, or bad seeds / budget.
+        An unknown kind or method, a bad space, a base scenario that does not load, a scenario
+        without a step reference, or bad seeds / budget.
+    ParameterError
+        ``map_fn`` returned a different number of results than items.
     """
     import optuna
 
@@ -541,6 +544,7 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
         return {"scenario": data, "base_dir": base_dir, "weights": dataclasses.asdict(weights)}
 
     # Identical variants (proposed and proposed_hosm) share one study: same sampler, same result.
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
     studies: dict = {}
     owners: dict = {}
     for name, table in controllers.items():
@@ -554,11 +558,9 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
         owners[name] = key
         if key in studies:
             continue
-        optuna.logging.set_verbosity(optuna.logging.WARNING)
         study = optuna.create_study(direction="minimize", sampler=_sampler(sampler_seed, budget))
         study.enqueue_trial(start)
-        studies[key] = {"study": study, "table": table, "space": space, "start": start,
-                        "history": [], "name": name}
+        studies[key] = {"study": study, "table": table, "space": space, "history": []}
     total = len(studies) * budget * len(seeds)
     done = 0
     while any(len(s["history"]) < budget for s in studies.values()):
@@ -573,7 +575,8 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
                  for entry, _, point in asked for seed in seeds]
         results = list(map_fn(evaluate_trial, items))
         if len(results) != len(items):
-            raise ConfigError(f"map_fn returned {len(results)} results for {len(items)} items")
+            raise ParameterError(f"The 'map_fn' parameter of tune_controllers must return one result "
+                                 f"per item; got {len(results)} for {len(items)}")
         for i, (entry, trial, point) in enumerate(asked):
             runs = results[i * len(seeds):(i + 1) * len(seeds)]
             cost = float(np.mean([r["cost"] for r in runs]))
