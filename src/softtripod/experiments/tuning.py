@@ -14,9 +14,9 @@ with ITAE = :math:`\\int_{t_s}^{T} (t - t_s) \\lVert P - P_r \\rVert dt` (mm s^2
 :math:`\\overline{|\\dot u|}` the command's total variation per second (rad/s, mean of the three
 axes): chatter. The weights are :class:`CostWeights`. A trial whose gains the factory rejects or
 whose run diverges costs :attr:`CostWeights.failure_cost`; so does one whose command chatters
-beyond :attr:`CostWeights.abort_chatter_rad_s`, stopped there: on the FEM tripod a chattering
-command multiplies the cost of a step about twentyfold (Newton iterations), and such a trial
-could never win (its chatter term alone is several times a good trial's cost). The stop depends
+beyond :attr:`CostWeights.abort_chatter_rad_s`, stopped there: on the FEM tripod a violently
+chattering command multiplies the cost of a step up to twentyfold (Newton iterations), and such
+a trial could never win (its chatter term alone is ten times a good trial's cost). The stop depends
 on the simulated signals only, so it is as reproducible as the rest.
 
 The first trial of every study is the controller's own table (the starting point); the best trial
@@ -147,15 +147,16 @@ class CostWeights:
         Cost of a trial whose gains are rejected or whose run diverges, mm s^2.
     abort_chatter_rad_s : float
         A run is stopped as failed once its command's total variation per second (mean of the
-        axes, from its first 0.5 s on) exceeds this, rad/s (0: never stop). 4 rad/s: about five
-        times that of a clean 10 mm step on the FEM tripod (0.8 rad/s), and a chatter term alone
-        above the whole cost of such a step (about 2.3 mm s^2).
+        axes, from its first 0.5 s on) exceeds this, rad/s (0: never stop). 20 rad/s: 25 times
+        that of a clean 10 mm step on the FEM tripod (0.8 rad/s), and twice the dither of the
+        PID's and the high-gain variant's starting points (8-9 rad/s, which the servo's whole
+        degrees absorb): a safety net against runs that make the FEM crawl, not a filter.
     """
 
     saturation: float = 10.0
     chatter: float = 1.0
     failure_cost: float = 1000.0
-    abort_chatter_rad_s: float = 4.0
+    abort_chatter_rad_s: float = 20.0
 
     def __post_init__(self):
         for name in ("saturation", "chatter", "failure_cost", "abort_chatter_rad_s"):
