@@ -52,6 +52,7 @@ COMMANDS = {
     "robot": ("softtripod.cli.robot", "run a controller on a real (or emulated) robot"),
     "reduce": ("softtripod.cli.reduce", "build the reduced-order FEM tripod and its validation report"),
     "sweep": ("softtripod.cli.sweep", "run a robustness study (scenarios x controllers x factors x seeds)"),
+    "tune": ("softtripod.cli.tune", "tune controllers on a step scenario (same optimiser, budget, cost)"),
 }
 
 

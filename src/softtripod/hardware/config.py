@@ -6,7 +6,8 @@ A robot configuration file (``softtripod robot CONFIG.toml``) has the tables ``[
 (:class:`~softtripod.simulation.reference_config.ReferenceConfig`, the scenario files' table; P0
 is the first measured P), ``[servo_model]`` (the replica servo model, a
 :class:`softtripod.simulation.servo.ServoConfig` table) and ``[controller]`` (a table for
-:func:`softtripod.control.factory.build_controller`), plus the top-level key ``model`` ("paper" or
+:func:`softtripod.control.factory.build_controller`, or ``from = "tuned.toml"`` and ``use = "<name>"``
+to load a tuned table, :mod:`softtripod.tuned`), plus the top-level key ``model`` ("paper" or
 the path of a model TOML). Every error names the dotted key (:func:`softtripod.config.from_dict`).
 
 Angles: the driver's limits, step and safe pose are in degrees of the package's servo angle u
@@ -27,7 +28,7 @@ import math
 from pathlib import Path
 from typing import Any, Literal
 
-from ..config import load_config
+from ..config import from_dict, load_config
 from ..errors import ParameterError
 from ..model.angles import _FLOOR_EPS_DEG, REST_SERVO_DEG, U_MAX_RAD, U_MIN_RAD
 from ..simulation.reference_config import ReferenceConfig
@@ -330,8 +331,17 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     ConfigError
         Missing file, bad TOML, unknown key, wrong type or bad value (the message names the key).
     """
+    from ..tuned import resolve_controller_table
+
     path = Path(path)
-    config = load_config(path, RobotConfig)
+
+    def build(data: dict) -> RobotConfig:
+        if isinstance(data.get("controller"), dict):
+            data = {**data, "controller": resolve_controller_table(data["controller"],
+                                                                   path.resolve().parent)}
+        return from_dict(RobotConfig, data)
+
+    config = load_config(path, build)
     base = path.resolve().parent
     changes = {}
     if config.model not in ("paper", "synthetic") and not Path(config.model).is_absolute():
