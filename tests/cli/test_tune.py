@@ -51,3 +51,22 @@ def test_tune_errors_are_one_line(tmp_path, capsys):
     assert main(args + ["--seeds", "3"]) == 1
     assert ">= 2 distinct" in capsys.readouterr().err
     assert not (tmp_path / "t.toml").exists()
+
+
+def test_tune_on_a_local_cluster_gives_the_in_process_tables(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(sys.executable).with_name("softtripod")   # the command as a user runs it
+    cli = [str(script)] if script.exists() else [sys.executable, "-m", "softtripod.cli.main"]
+    (tmp_path / "step.toml").write_text(STEP)
+    (tmp_path / "start.toml").write_text(dumps_toml(CONTROLLERS))
+    outs = {}
+    for jobs in ("1", "2"):
+        outs[jobs] = tmp_path / f"tuned{jobs}.toml"
+        subprocess.run([*cli, "tune", "step.toml", "--from",
+                        "start.toml", "--controllers", "pid", "adrc", "--budget", "2", "--jobs",
+                        jobs, "--no-progress", "--out", outs[jobs].name],
+                       cwd=tmp_path, check=True, timeout=240, capture_output=True)
+    assert load_tuned(outs["1"]) == load_tuned(outs["2"])

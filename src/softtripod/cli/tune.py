@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._options import add_engine_options, add_progress_option, check_workers
+
 __all__ = ["add_parser", "run"]
 
 
@@ -22,15 +24,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     subparsers : argparse._SubParsersAction
         The top-level parser's subcommand registry.
     """
+    from .. import scenarios
     from ..experiments.manifest import DEFAULT_MANIFEST
 
     parser = subparsers.add_parser("tune", help="tune controllers on a step scenario (TOML)",
                                    description=__doc__.split("\n\n")[0])
-    parser.add_argument("scenario", help="the tuning scenario (a step reference)")
+    parser.add_argument("scenario", type=scenarios.resolve,
+                        help="the tuning scenario (a step reference), or a shipped one "
+                             "(paper/step_y.toml)")
     parser.add_argument("--out", required=True, help="tuned-parameters TOML to write")
     parser.add_argument("--from", dest="source", default=str(DEFAULT_MANIFEST),
                         help="file with the [controllers.<name>] tables to start from "
-                             "(default: scenarios/paper/reproduce.toml)")
+                             "(default: the shipped paper/reproduce.toml)")
     parser.add_argument("--controllers", nargs="+", metavar="NAME",
                         help="tune only these variants (default: every table of --from)")
     parser.add_argument("--budget", type=int, default=8, help="trials per controller (default 8)")
@@ -40,8 +45,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--batch", type=int, default=4,
                         help="trials asked per controller and round (default 4; part of what "
                              "makes a tuning reproducible)")
-    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
+    add_engine_options(parser, "--jobs", default_workers=2)
+    add_progress_option(parser)
     parser.set_defaults(func=run)
     return parser
 
@@ -54,8 +59,7 @@ def run(args: argparse.Namespace) -> int:
     args : argparse.Namespace
         Parsed arguments of :func:`add_parser`.
     """
-    import concurrent.futures as cf
-    import multiprocessing
+    import contextlib
     from pathlib import Path
 
     from tqdm import tqdm
@@ -66,8 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments.tuning import tune_controllers
     from ..tuned import save_tuned
 
-    if args.jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1; got {args.jobs}")
+    check_workers(args, "--jobs")
     scenario_path = Path(args.scenario)
     scenario = load_toml(scenario_path)
     scenario.setdefault("name", scenario_path.stem)
@@ -85,25 +88,25 @@ def run(args: argparse.Namespace) -> int:
         bar.total = total
         bar.refresh()
 
-    pool = (cf.ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn"))
-            if args.jobs > 1 else None)
+    with contextlib.ExitStack() as stack:
+        engine = None
+        if args.workers > 1 or args.scheduler is not None:
+            from ..experiments.engine import Engine
+            engine = stack.enter_context(Engine(args.scheduler, args.workers))
 
-    def map_fn(fn, items):
-        # results arrive in order; the bar counts each run as it is collected
-        out = []
-        for result in (map(fn, items) if pool is None else pool.map(fn, items)):
-            out.append(result)
-            bar.update(1)
-        return out
+        def map_fn(fn, items):
+            items = list(items)
+            out = list(map(fn, items)) if engine is None else engine.map(fn, items)
+            bar.update(len(out))
+            return out
 
-    try:
-        tuning = tune_controllers(scenario, scenario_path.resolve().parent,
-                                  {n: tables[n] for n in names}, args.budget, args.seeds,
-                                  args.sampler_seed, args.batch, map_fn=map_fn, progress=progress)
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
-        bar.close()
+        try:
+            tuning = tune_controllers(scenario, scenario_path.resolve().parent,
+                                      {n: tables[n] for n in names}, args.budget, args.seeds,
+                                      args.sampler_seed, args.batch, map_fn=map_fn,
+                                      progress=progress)
+        finally:
+            bar.close()
     save_tuned(tuning.to_toml_dict(), args.out)
     for name, t in tuning.controllers.items():
         print(f"{name:>26}: cost {fmt(t.cost)} mm s^2 (start {fmt(t.initial_cost)}) "

@@ -39,7 +39,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import ConfigError, ParameterError, ResourceLimitError, SofttripodError
+from ..errors import (ConfigError, NonFiniteError, ParameterError, ResourceLimitError,
+                      SofttripodError)
 from ..simulation.metrics import error_norm, saturated_fraction
 
 __all__ = ["itae", "Param", "CONTROLLER_SPACES", "DIFFERENTIATOR_SPACES", "CostWeights", "parameter_space",
@@ -367,7 +368,7 @@ def evaluate_trial(item: dict) -> dict:
         result = run_scenario(scenario_class.from_dict(item["scenario"], base_dir=item["base_dir"]))
         out = trial_cost(result, weights)
         if not math.isfinite(out["cost"]):
-            raise FloatingPointError(f"non-finite cost {out}")
+            raise NonFiniteError(f"non-finite cost {out}")
     except (SofttripodError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         # The base scenario was checked before the tuning: what fails now is these parameters.
         return {"itae_mm_s2": None, "saturated_fraction": None, "chatter_rad_s": None,
