@@ -1,4 +1,4 @@
-"""``softtripod emulate`` then ``softtripod robot scenarios/robot/kit.toml``, run as a user runs them
+"""``softtripod emulate`` then ``softtripod robot robot/kit.toml``, run as a user runs them
 (README, docs/hardware.md): two processes on fixed loopback ports chosen here, a third-party NatNet
 client on the same ports, and the error paths of both commands (one line, no traceback)."""
 

@@ -32,7 +32,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true",
                         help="reduced run: coarse mesh, shorter runs, fewer variants (a few minutes)")
     parser.add_argument("--manifest", default=str(DEFAULT_MANIFEST),
-                        help="reproduction manifest (default: scenarios/paper/reproduce.toml)")
+                        help="reproduction manifest (default: the shipped paper/reproduce.toml)")
     add_engine_options(parser, "--jobs", default_workers=2)
     add_experiments_option(parser, "--only", "run only these experiments")
     add_progress_option(parser)

@@ -5,7 +5,7 @@ configuration, :func:`validate_reduced_model` runs side by side, on the same inp
 
 - the held-out open-loop inputs (:func:`~softtripod.simulation.reduced_plant.holdout_runs`, never
   used in training), in 10 ms control steps;
-- every paper experiment (``scenarios/paper``, the manifest's controller tables) in closed loop
+- every paper experiment (the shipped ``paper/*.toml``, the manifest's controller tables) in closed loop
   with the servo and motion-capture chain, for the proposed controller and the PID (the PID with
   its rule gains, ``[controllers.pid]``, not the reproduction's tuned ones), every controller on
   the model identified on the full FEM of this mesh as the reproduction identifies it (the "kit"

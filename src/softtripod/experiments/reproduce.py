@@ -541,7 +541,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     quick : bool
         The reduced run ([quick] overrides: coarse mesh, shorter runs, fewer variants).
     manifest_path : str or Path
-        The manifest (default ``scenarios/paper/reproduce.toml``).
+        The manifest (default: the shipped ``paper/reproduce.toml``, :mod:`softtripod.scenarios`).
     jobs : int
         Worker processes of the local Dask cluster (1 = everything in this process).
     show_progress : bool

@@ -61,7 +61,7 @@ MAX_RUN_BYTES = 2 * 1024 ** 3
 #: the default 2 plant sub-steps per grid step are of the order of 10-25 minutes.
 MAX_TIME_STEPS = 10_000_000
 
-# Memory per item, bytes, measured with tracemalloc on scenarios/examples/step_y.toml (2 s and 8 s):
+# Memory per item, bytes, measured with tracemalloc on the shipped examples/step_y.toml (2 s and 8 s):
 # the python loop holds 3.5-4.1 kB per controller update (the rows as Python objects with the
 # diagnostics, then the RunResult arrays); the compiled loop about 1 kB per frame (pre-drawn
 # markers, output arrays). Both keep (N + 1, 3) float64 angle histories per grid step (two in the
