@@ -215,8 +215,13 @@ def test_tuned_parameters_are_applied_and_reported(tmp_path, plan_writer):
     text = "\n".join(str(b) for b in report_blocks(study, table, {}))
     assert "Tuned parameters" in text and "settling_time_s = 0.4" in text
     assert "too few paired runs" in text and "RuntimeError: x" in text
+    # a reproduction's file tunes more variants than the study compares: the others are ignored
+    (tmp_path / "tuned.toml").write_text("[controllers.pid]\nsettling_time_s = 0.4\n\n"
+                                         "[controllers.smc]\nsettling_time_s = 0.3\n")
+    runs = plan_runs(load_study(path), {"paper": "paper"})
+    assert {r.controller for r in runs} == {"pid", "proposed"}
     (tmp_path / "tuned.toml").write_text("[controllers.smc]\nsettling_time_s = 0.4\n")
-    with pytest.raises(ConfigError, match="'smc', which is not in the study's"):
+    with pytest.raises(ConfigError, match="tunes none of the study's"):
         plan_runs(load_study(path), {"paper": "paper"})
 
 

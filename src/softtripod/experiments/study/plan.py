@@ -103,7 +103,8 @@ class Study:
         Simulated time of every run, s (default: each scenario's).
     tuned : str, optional
         A tuned-parameters TOML (``[controllers.<name>]`` tables of keyword parameters, merged
-        over the study's controller tables of the same name; other tables in it are ignored).
+        over the study's controller tables of the same name; its other tables and variants are
+        ignored).
     controllers : dict
         Name -> ``[controller]`` table (replacing the scenario's); empty = the scenario's own,
         named "scenario".
@@ -294,10 +295,10 @@ def controller_tables(study: Study) -> dict[str, dict | None]:
         if not isinstance(tuned, dict) or not all(isinstance(t, dict) for t in tuned.values()):
             raise ConfigError(f"'tuned': {study.tuned} must hold [controllers.<name>] tables of "
                               f"keyword parameters")
-        unknown = sorted(set(tuned) - set(study.controllers))
-        if unknown:
-            raise ConfigError(f"'tuned': {study.tuned} tunes {unknown[0]!r}, which is not in the "
-                              f"study's [controllers] ({', '.join(study.controllers)})")
+        # A reproduction's tuned file holds every variant: the study takes those it compares.
+        if not set(tuned) & set(study.controllers):
+            raise ConfigError(f"'tuned': {study.tuned} tunes none of the study's [controllers] "
+                              f"({', '.join(study.controllers)}; it has {', '.join(tuned)})")
     return {name: _merge(table, tuned.get(name, {})) for name, table in study.controllers.items()}
 
 
