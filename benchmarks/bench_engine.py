@@ -1,8 +1,8 @@
 """Benchmark: the study engine (Dask ``distributed``) against the same runs in one process.
 
 1. **Overhead and scaling**, runs of about 1 s: the nominal-plant step of
-   ``examples/step_y.toml`` with the PID (general runner) for ``LONG_S`` simulated seconds,
-   one noise seed per run. The same ``N_LONG`` runs are timed in this process
+   ``examples/step_y.toml`` with the PID for ``LONG_S`` simulated seconds on the runner's Python
+   loop (the compiled one takes 20 ms; a FEM run costs seconds), one noise seed per run. The same ``N_LONG`` runs are timed in this process
    (:func:`~softtripod.experiments.study.runs.execute_study_run` in a loop), then through
    :meth:`Engine.map` on a local cluster of 1 and of 2 workers (each cluster warmed by one run per
    worker first, so that imports and JIT caches are not counted). Printed: runs/s, the engine's
@@ -37,10 +37,13 @@ STUDY = scenarios.path("studies/robustness.toml")
 LONG_S = 20.0
 
 
-def make_runs(controllers: dict, duration_s: float, count: int) -> list[StudyRun]:
-    """``count`` runs of the example step, cycling through ``controllers``, one seed each."""
+def make_runs(controllers: dict, duration_s: float, count: int,
+              loop: str = "auto") -> list[StudyRun]:
+    """``count`` runs of the example step, cycling through ``controllers``, one seed each;
+    ``loop`` is the runner's engine ("python": the Python loop, as for a plant without a kernel)."""
     base = load_toml(SCENARIO)
     base["run"]["duration_s"] = duration_s
+    base["run"]["engine"] = loop
     names = list(controllers)
     runs = []
     for i in range(count):
@@ -85,7 +88,8 @@ def main() -> None:
     print(f"load average at start: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
 
     pid = load_study(STUDY).controllers["pid"]
-    long_runs = make_runs({"pid": pid}, LONG_S, args.long)
+    # The Python loop, so that a run costs about a second as a FEM run does (compiled, 20 ms)
+    long_runs = make_runs({"pid": pid}, LONG_S, args.long, loop="python")
     check([execute_study_run(long_runs[0])])                    # warm this process
     tic, cpu = time.perf_counter(), time.process_time()
     check([execute_study_run(run) for run in long_runs])
@@ -93,7 +97,7 @@ def main() -> None:
     one, one_cpu, per_task = timed_engine(1, long_runs, no_ops=200)
     two, two_cpu, _ = timed_engine(2, long_runs)
     n = len(long_runs)
-    print(f"\n{n} runs of {LONG_S:g} s simulated (PID, general runner), {serial / n:.2f} s each in "
+    print(f"\n{n} runs of {LONG_S:g} s simulated (PID, the runner's Python loop), {serial / n:.2f} s each in "
           f"one process")
     print("| | wall, s | runs/s | CPU of the runs, s |")
     print("|---|---|---|---|")

@@ -121,10 +121,14 @@ def test_the_differentiator_is_read_only_inside_the_controller():
 def test_compiled_engine_gives_the_same_run():
     data = _data()
     data["run"]["duration_s"] = 0.6
+    default = run_scenario(Scenario.from_dict(data, base_dir=EXAMPLES))
+    data["run"]["engine"] = "python"
     python = run_scenario(Scenario.from_dict(data, base_dir=EXAMPLES))
     data["run"]["engine"] = "compiled"
     compiled = run_scenario(Scenario.from_dict(data, base_dir=EXAMPLES))
+    assert default.meta["engine"] == "compiled"      # "auto": compiled wherever supported
     assert compiled.meta["engine"] == "compiled" and python.meta["engine"] == "python"
+    np.testing.assert_array_equal(default.u_cmd, compiled.u_cmd)
     np.testing.assert_allclose(compiled.P_true, python.P_true, atol=1e-9)
     np.testing.assert_allclose(compiled.u_cmd, python.u_cmd, atol=1e-9)
     data["controller"] = {"kind": "pid"}     # every controller has a kernel

@@ -147,11 +147,11 @@ class RunConfig:
         Initial arm angles, rad.
     u_feedback : {"replica", "true", "command"}
         Source of the controller's u_applied (see :func:`run_closed_loop`).
-    engine : {"python", "compiled", "auto"}
+    engine : {"auto", "python", "compiled"}
         The engine of :func:`~softtripod.simulation.runner.run_closed_loop` (same record):
-        "python" steps the components from Python; "compiled" composes their compiled kernels
-        (nominal plant, any controller with a homogeneous-family differentiator); "auto":
-        compiled when supported.
+        "auto" (default) composes the components' compiled kernels when every one has one
+        (nominal plant, servo, capture, any controller with a homogeneous-family differentiator)
+        and steps them from Python otherwise (the FEM plant); "python" and "compiled" force one.
     """
 
     duration_s: float
@@ -160,7 +160,7 @@ class RunConfig:
     seed: int = 0
     u0_rad: Vec3 = (0.0, 0.0, 0.0)
     u_feedback: Literal["replica", "true", "command"] = "replica"
-    engine: Literal["python", "compiled", "auto"] = "python"
+    engine: Literal["python", "compiled", "auto"] = "auto"
 
     def __post_init__(self):
         if not self.duration_s > 0:

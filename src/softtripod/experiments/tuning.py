@@ -328,6 +328,9 @@ def _chatter_guard(controller, bound_rad_s: float):
         def diagnostics(self) -> dict:
             return controller.diagnostics()
 
+        def has_kernel(self) -> bool:
+            return False    # the guard is Python: the runner must call step(), not the kernel
+
         def __getattr__(self, name):
             return getattr(controller, name)
 
