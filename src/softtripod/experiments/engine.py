@@ -30,10 +30,21 @@ from ..errors import ConfigError, ParameterError
 
 __all__ = ["Engine", "TaskResult", "describe_failure", "WORKER_CONFIG"]
 
-#: Dask settings of the local cluster's workers. The statistical profiler samples the running
-#: task's stack every 10 ms under the GIL, which slowed our pure-Python runs by several per cent;
-#: a run is one task, so its profile would tell nothing a run log does not.
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+#: Dask settings of the local cluster's workers. Every periodic callback of a worker's event loop
+#: takes the GIL from the run: the statistical profiler (every 10 ms), the loop's tick (20 ms), the
+#: memory monitor (100 ms) and the system monitor (500 ms) together made a pure-Python run take
+#: 44 % more CPU in a worker than in one process (benchmarks/bench_engine.py). A run is one task of
+#: seconds, so its profile would tell nothing a run log does not, and 1-5 s is often enough for the
+#: others.
+WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    # Dask's default (64 KiB) makes glibc give freed memory back at once: the many small arrays
+    # of a run are then mapped and faulted in again and again.
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 128 * 2 ** 20,
+}
 
 
 def describe_failure(exc: BaseException) -> str:
