@@ -66,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..config import load_toml
     from ..errors import ConfigError
+    from ..experiments.engine import engine_for
     from ..experiments.report import fmt
     from ..experiments.tuning import tune_controllers
     from ..tuned import save_tuned
@@ -89,10 +90,9 @@ def run(args: argparse.Namespace) -> int:
         bar.refresh()
 
     with contextlib.ExitStack() as stack:
-        engine = None
-        if args.workers > 1 or args.scheduler is not None:
-            from ..experiments.engine import Engine
-            engine = stack.enter_context(Engine(args.scheduler, args.workers))
+        engine = engine_for(args.workers, args.scheduler)
+        if engine is not None:
+            engine = stack.enter_context(engine)
 
         def map_fn(fn, items):
             items = list(items)

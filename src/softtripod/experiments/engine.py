@@ -28,7 +28,7 @@ from typing import Any, Callable, Iterable, Iterator
 
 from ..errors import ConfigError, ParameterError
 
-__all__ = ["Engine", "TaskResult", "describe_failure", "WORKER_CONFIG"]
+__all__ = ["Engine", "TaskResult", "describe_failure", "engine_for", "WORKER_CONFIG"]
 
 #: Dask settings of the local cluster's workers. Every periodic callback of a worker's event loop
 #: takes the GIL from the run: the statistical profiler (every 10 ms), the loop's tick (20 ms), the
@@ -250,3 +250,19 @@ class Engine:
                 future.release()
         finally:
             self.cancel(futures)
+
+
+def engine_for(workers: int, scheduler: str | None = None) -> "Engine | None":
+    """The engine of a command's runs: None (every run in this process) for one local worker and
+    no scheduler, else an :class:`Engine` (not yet started: use it as a context manager).
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes of a local cluster (``--jobs`` / ``--workers``).
+    scheduler : str, optional
+        Address of an existing cluster's scheduler.
+    """
+    if workers <= 1 and scheduler is None:
+        return None
+    return Engine(scheduler, workers)

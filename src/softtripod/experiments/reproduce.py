@@ -42,6 +42,7 @@ from .._io import atomic_path, atomic_write
 from ..config import from_dict, load_toml
 from ..errors import ConfigError, ParameterError, SofttripodError
 from ..simulation import metrics as _metrics
+from .engine import engine_for
 from .manifest import DEFAULT_MANIFEST, EXPERIMENTS, METRICS, Manifest, load_manifest
 from .seed_stats import summarise_seeds
 
@@ -425,14 +426,6 @@ def _tune_job(manifest: Manifest, names, model_path: str, quick: bool, out_dir: 
     return tuning.tables(), tuning
 
 
-def _engine(jobs: int, scheduler: str | None):
-    """The engine of the runs (None: everything in this process, for jobs = 1 on no cluster)."""
-    if jobs <= 1 and scheduler is None:
-        return None
-    from .engine import Engine
-    return Engine(scheduler, jobs)
-
-
 def _dedupe_key(spec: RunSpec) -> str:
     data = {k: v for k, v in spec.data.items() if k != "name"}
     return json.dumps(data, sort_keys=True, default=str)
@@ -590,7 +583,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     bar.update(1)
     model_path = _controller_model(manifest, ident, out_dir)
     stack = contextlib.ExitStack()
-    engine = _engine(jobs, scheduler)
+    engine = engine_for(jobs, scheduler)
     futures: dict = {}
     tuning = None
     tuning_failure = None

@@ -402,20 +402,6 @@ class ReducedTripodModel:
             q = self.static_solve(np.zeros(3), q, load)
         return continuation(lambda v, start: self.static_solve(v, start, load), np.zeros(3), u, q,
                             increment)
-        full = min(1.0, increment / largest)
-        ds, s = full, 0.0
-        while s < 1.0:
-            target = min(1.0, s + ds)
-            try:
-                q_new = self.static_solve(u * target, q, load)
-            except SimulationDiverged:
-                if ds < full / 2 ** 6 * (1.0 + 1e-9):
-                    raise
-                ds *= 0.5
-                continue
-            q, s = q_new, target
-            ds = min(full, 2.0 * ds)
-        return q
 
     # --- training --------------------------------------------------------------------------
     @classmethod

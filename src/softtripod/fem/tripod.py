@@ -378,22 +378,6 @@ class Tripod:
             lambda u, start: static_equilibrium(model, self.fixed_nodes, self.fixed_positions(u),
                                                 x0=start),
             self._angles(u_from), self._angles(u_to), x, increment_rad)
-        full = min(1.0, increment_rad / span)
-        ds, s = full, 0.0
-        while s < 1.0:
-            target = min(1.0, s + ds)
-            try:
-                x_new = static_equilibrium(model, self.fixed_nodes,
-                                           self.fixed_positions(u_from + (u_to - u_from) * target),
-                                           x0=x)
-            except SimulationDiverged:
-                if ds < full / 2 ** 6 * (1.0 + 1e-9):
-                    raise
-                ds *= 0.5
-                continue
-            x, s = x_new, target
-            ds = min(full, 2.0 * ds)
-        return x
 
     # --- output -------------------------------------------------------------------------------
     def markers(self, x) -> np.ndarray:
