@@ -6,7 +6,8 @@ configuration, :func:`validate_reduced_model` runs side by side, on the same inp
 - the held-out open-loop inputs (:func:`~softtripod.simulation.reduced_plant.holdout_runs`, never
   used in training), in 10 ms control steps;
 - every paper experiment (the shipped ``paper/*.toml``, the manifest's controller tables) in closed loop
-  with the servo and motion-capture chain, for the proposed controller and the PID (the PID with
+  with the servo and motion-capture chain, and the full closed loop's servo angles replayed open
+  loop into both plants, for the proposed controller and the PID (the PID with
   its rule gains, ``[controllers.pid]``, not the reproduction's tuned ones), every controller on
   the model identified on the full FEM of this mesh as the reproduction identifies it (the "kit"
   excitation, ``identification/`` beside the report);
@@ -109,18 +110,39 @@ def _identified_model(fem_table: dict, out_dir: Path) -> Path:
     return run_identification(full, ident_dir, False).model_path
 
 
-def _closed_loop(experiment: str, controller: str, plant_table: dict, model_path: Path):
+def _experiment_scenario(experiment: str, controller: str, plant_table: dict, model_path: Path):
     from .manifest import load_manifest
-    from .reproduce import experiment_metrics, scenario_table
-    from .scenario import Scenario, run_scenario
+    from .reproduce import scenario_table
+    from .scenario import Scenario
 
     manifest = load_manifest()
     data = scenario_table(manifest, experiment, controller, model_path, False)
     data["plant"] = dict(plant_table)
     base = manifest.path(manifest.experiments[experiment].scenario).parent
+    return Scenario.from_dict(data, base_dir=base)
+
+
+def _closed_loop(experiment: str, controller: str, plant_table: dict, model_path: Path):
+    from .reproduce import experiment_metrics
+    from .scenario import run_scenario
+
+    scenario = _experiment_scenario(experiment, controller, plant_table, model_path)
     tic = time.perf_counter()
-    result = run_scenario(Scenario.from_dict(data, base_dir=base))
+    result = run_scenario(scenario)
     return result, experiment_metrics(result), time.perf_counter() - tic
+
+
+def _replay(scenario, t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """P (n, 3) mm of the scenario's plant (with its perturbations) driven open loop by u(t) rad.
+
+    The plant starts at rest at u[0] at time t[0] = 0 and reaches u[k] at t[k], linearly in between
+    (the plants' own interpolation within a step).
+    """
+    plant = scenario.build_plant()
+    P = [plant.reset(u[0])]
+    for k in range(1, len(t)):
+        P.append(plant.step(u[k], float(t[k] - t[k - 1])))
+    return np.asarray(P)
 
 
 def validate_reduced_model(rom, model_file, fem_config, out_dir, experiments=None,
@@ -199,9 +221,18 @@ def validate_reduced_model(rom, model_file, fem_config, out_dir, experiments=Non
             rf, mf, wf = _closed_loop(exp, ctrl, fem_table, model_path)
             rr, mr, wr = _closed_loop(exp, ctrl, red_table, model_path)
             n = min(len(rf.t), len(rr.t))
+            # The model's own error on this experiment's input: the full closed loop's servo
+            # angles replayed open loop into both plants (same perturbations).
+            times = np.asarray(rf.t, float) - float(rf.t[0])
+            replay = {kind: _replay(_experiment_scenario(exp, ctrl, table, model_path), times,
+                                    np.asarray(rf.u_applied, float))
+                      for kind, table in (("full", fem_table), ("reduced", red_table))}
+            open_loop = error_figures(replay["full"], replay["reduced"])
             row = {"experiment": exp, "controller": ctrl,
                    **error_figures(rf.P_true[:n], rr.P_true[:n]), "full_s": wf, "reduced_s": wr,
-                   "metrics_full": mf, "metrics_reduced": mr}
+                   "metrics_full": mf, "metrics_reduced": mr,
+                   "replay": {k: open_loop[k] for k in ("range_mm", "rms_mm", "max_mm", "rms_pct",
+                                                        "max_pct")}}
             report["experiments"].append(row)
             if ctrl == controllers[0]:
                 plots.append((exp, rf.t[:n], rf.P_true[:n], rr.P_true[:n]))
@@ -294,15 +325,22 @@ def _markdown(rep: dict, model_name: str) -> str:
                      f"{_fmt(row['newton_per_step'], 1)} |")
     lines += ["", "![held-out](holdout.png)", ""]
     if rep["experiments"]:
-        lines += ["## Paper experiments (closed loop, servo and motion capture in the loop)", "",
-                  "| experiment | controller | range (mm) | RMS % | max % | settling full / reduced (s) | "
+        lines += ["## Paper experiments", "",
+                  "Open loop: the servo angles of the full model's closed-loop run replayed into "
+                  "both plants (the reduced model's own error on that input). Closed loop: each "
+                  "plant in its own loop (servo and motion capture, the same noise seeds), where "
+                  "the controller also reacts to the difference.", "",
+                  "| experiment | controller | open loop: range (mm) / RMS % / max % | "
+                  "closed loop: range (mm) / RMS % / max % | settling full / reduced (s) | "
                   "RMS tracking full / reduced (mm) | wall full / reduced (s) |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|"]
         for row in rep["experiments"]:
             mf, mr = row["metrics_full"], row["metrics_reduced"]
+            ol = row["replay"]
             lines.append(
-                f"| {row['experiment']} | {row['controller']} | {_fmt(row['range_mm'])} | "
-                f"{_fmt(row['rms_pct'])} | {_fmt(row['max_pct'])} | "
+                f"| {row['experiment']} | {row['controller']} | {_fmt(ol['range_mm'])} / "
+                f"{_fmt(ol['rms_pct'])} / {_fmt(ol['max_pct'])} | {_fmt(row['range_mm'])} / "
+                f"{_fmt(row['rms_pct'])} / {_fmt(row['max_pct'])} | "
                 f"{_fmt(mf.get('settling_time_s'))} / {_fmt(mr.get('settling_time_s'))} | "
                 f"{_fmt(mf.get('rms_error_mm'), 3)} / {_fmt(mr.get('rms_error_mm'), 3)} | "
                 f"{_fmt(row['full_s'], 1)} / {_fmt(row['reduced_s'], 1)} |")

@@ -35,14 +35,14 @@ _POLAR_TOL_SQ = 1e-20
 _POLAR_MAX_ITER = 60
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _det3(a):
     return (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
             - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
             + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _inv_transpose(a, out):
     """out = a^{-T} via the cofactor matrix; returns det(a)."""
     c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
@@ -64,7 +64,7 @@ def _inv_transpose(a, out):
     return det
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _deformation_gradient(x, tets, grads, e, F):
     for a in range(3):
         for b in range(3):
@@ -74,7 +74,7 @@ def _deformation_gradient(x, tets, grads, e, F):
             F[a, b] = s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _polar(F, R, tmp):
     """Rotation R of F = R S by Newton's iteration R <- (R + R^{-T}) / 2.
 
@@ -102,7 +102,7 @@ def _polar(F, R, tmp):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _polar_with_inverse(F, Finv_t, R, tmp):
     """:func:`_polar` given F^{-T} (as the Neo-Hookean stress has it): its first inverse is free."""
     change = 0.0
@@ -130,7 +130,7 @@ def _polar_with_inverse(F, Finv_t, R, tmp):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _corot_stress(F, R, S, P, mu, lam, tmp):
     """First Piola-Kirchhoff stress and energy density of the co-rotational law."""
     ok = _polar(F, R, tmp)
@@ -157,7 +157,7 @@ def _corot_stress(F, R, S, P, mu, lam, tmp):
     return mu * energy + 0.5 * lam * tr * tr
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _corot_dstress(R, S, dF, dP, mu, lam, A, M, w):
     """dP for the co-rotational law at the polar pair (R, S), in the direction dF."""
     for a in range(3):
@@ -197,7 +197,7 @@ def _corot_dstress(R, S, dF, dP, mu, lam, A, M, w):
         dP[a, 2] = 2.0 * mu * (dF[a, 2] - dr2) + lam * (tra * R[a, 2] + trs3 * dr2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nh_stress(F, Finv_t, P, mu, lam):
     """First Piola-Kirchhoff stress and energy density of the Neo-Hookean law (F^{-T} in Finv_t)."""
     J = _inv_transpose(F, Finv_t)
@@ -212,7 +212,7 @@ def _nh_stress(F, Finv_t, P, mu, lam):
     return 0.5 * mu * (i1 - 3.0) - mu * ln_j + 0.5 * lam * ln_j * ln_j
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nh_dstress(F, Finv_t, dF, dP, mu, lam, A):
     """dP = mu dF + (mu - lam ln J) F^{-T} dF^T F^{-T} + lam tr(F^{-1} dF) F^{-T}."""
     ln_j = np.log(_det3(F))
@@ -236,7 +236,7 @@ def _nh_dstress(F, Finv_t, dF, dP, mu, lam, A):
             dP[a, b] = mu * dF[a, b] + c1 * s + lam * tr * Finv_t[a, b]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _warped_dstress(R, dF, dP, mu, lam, A):
     """dP = R sigma0(sym(R^T dF)): the linear (rest) stress of the rotated gradient, rotated back."""
     for a in range(3):
@@ -359,6 +359,62 @@ def assemble_forces(law, x, v, beta, rot, tets, grads, vol, mu, lam, weights, ki
 
 
 @njit(cache=True)
+def nh_tangent_tensor(F, Finv_t, mu, lam, coef, C):
+    """C (9, 9) += coef dP/dF of the Neo-Hookean law, C[3a + b, 3c + d] = dP_ab / dF_cd.
+
+    The tensor of :func:`_nh_dstress`: mu d_ac d_bd + (mu - lam ln J) F^-T_ad F^-T_cb
+    + lam F^-T_ab F^-T_cd (``tests/fem/test_kernels.py`` checks that the two agree).
+    """
+    c1 = mu - lam * np.log(_det3(F))
+    for a in range(3):
+        for b in range(3):
+            row = 3 * a + b
+            for c in range(3):
+                for d in range(3):
+                    v = c1 * Finv_t[a, d] * Finv_t[c, b] + lam * Finv_t[a, b] * Finv_t[c, d]
+                    if a == c and b == d:
+                        v += mu
+                    C[row, 3 * c + d] += coef * v
+
+
+@njit(cache=True)
+def warped_tangent_tensor(R, mu, lam, coef, C):
+    """C (9, 9) += coef dP/dF of :func:`_warped_dstress` (R sigma0(sym(R^T dF))).
+
+    mu ((R R^T)_ac d_bd + R_ad R_cb) + lam R_ab R_cd, with R R^T computed (not taken as I) so that
+    it equals the directional form to round-off.
+    """
+    for a in range(3):
+        for b in range(3):
+            row = 3 * a + b
+            for c in range(3):
+                rrt = R[a, 0] * R[c, 0] + R[a, 1] * R[c, 1] + R[a, 2] * R[c, 2]
+                for d in range(3):
+                    v = mu * R[a, d] * R[c, b] + lam * R[a, b] * R[c, d]
+                    if b == d:
+                        v += mu * rrt
+                    C[row, 3 * c + d] += coef * v
+
+
+@njit(cache=True, inline="always")
+def _tangent_direction(law, F, R, S, rot_e, dF, dP, dW, mu, lam, A, Mm, w, coef_k, coef_w):
+    """dP = coef_k dP_law(F; dF) + coef_w R sigma0(sym(R^T dF)) R (the warped part if coef_w != 0)."""
+    if law == 0:
+        _corot_dstress(R, S, dF, dP, mu, lam, A, Mm, w)
+    else:
+        _nh_dstress(F, S, dF, dP, mu, lam, A)
+    if coef_w != 0.0:
+        _warped_dstress(rot_e, dF, dW, mu, lam, A)
+        for a in range(3):
+            for b in range(3):
+                dP[a, b] = coef_k * dP[a, b] + coef_w * dW[a, b]
+    elif coef_k != 1.0:
+        for a in range(3):
+            for b in range(3):
+                dP[a, b] = coef_k * dP[a, b]
+
+
+@njit(cache=True)
 def assemble_tangents(law, x, rot, tets, grads, vol, mu, lam, weights, scale, kind, V, coef_k,
                       coef_w, slots, data, out):
     """The element loop of every tangent assembly: sum_e w_e (coef_k K_e(x) + coef_w K_w,e).
@@ -367,9 +423,12 @@ def assemble_tangents(law, x, rot, tets, grads, vol, mu, lam, weights, scale, ki
     from the directional derivatives dP of the stress), K_w,e = R K0 R^T the warped stiffness with
     the rotations ``rot`` (read only when coef_w != 0). Two targets. CSR (``kind`` empty):
     ``data[slots[e, r, c]]`` += the entries (slots -1 are left out). Projected (``kind``, ``V`` as
-    in :func:`assemble_forces`): out (r, r) += V_e^T K V_e over the free nodes; the columns of
-    clamp nodes are not computed. ``weights`` (M,) scale each element (empty: every element by
-    ``scale``). Returns the inverted count.
+    in :func:`assemble_forces`): out (r, r) += V_e^T K V_e over the free nodes, computed as
+    B^T C B with B (9, r) = dF/dq (the free nodes' basis rows times their shape gradients) and
+    C (9, 9) = dP/dF (closed form for the Neo-Hookean and warped parts, nine directional
+    derivatives for the co-rotational law): K_e = G^T C G with G = dF/dx_e, so the two are
+    equal, and B^T C B costs 81 r + 9 r^2 products where V_e^T K_e V_e costs 144 r + 12 r^2. ``weights`` (M,) scale each element (empty: every element by ``scale``).
+    Returns the inverted count.
     """
     F = np.empty((3, 3))
     R = np.empty((3, 3))
@@ -384,10 +443,11 @@ def assemble_tangents(law, x, rot, tets, grads, vol, mu, lam, weights, scale, ki
     w = np.empty(3)
     weighted = weights.size > 0
     projected = kind.size > 0
-    plain = coef_k == 1.0 and coef_w == 0.0
     r = out.shape[0]
-    Ke = np.empty((12, 12))
-    KV = np.empty((12, r))
+    C = np.empty((9, 9))
+    B = np.empty((9, r))
+    CB = np.empty((9, r))
+    no_rot = np.empty((3, 3))
     inverted = 0
     for e in range(tets.shape[0]):
         _deformation_gradient(x, tets, grads, e, F)
@@ -399,69 +459,66 @@ def assemble_tangents(law, x, rot, tets, grads, vol, mu, lam, weights, scale, ki
             inverted += 1
             continue
         sv = (weights[e] if weighted else scale) * vol[e]
-        for j in range(4):
-            for c in range(3):
-                col = 3 * j + c
-                if projected and kind[tets[e, j]] >= 0:
-                    for row in range(12):
-                        Ke[row, col] = 0.0
-                    continue
-                # dF for a unit displacement of node j along axis c: row c holds grad N_j.
-                for b in range(3):
-                    dF[c, b] = grads[e, j, b]
-                if law == 0:
-                    _corot_dstress(R, S, dF, dP, mu[e], lam[e], A, Mm, w)
-                else:
-                    _nh_dstress(F, S, dF, dP, mu[e], lam[e], A)
-                if coef_w != 0.0:
-                    _warped_dstress(rot[e], dF, dW, mu[e], lam[e], A)
-                    for a in range(3):
-                        for b in range(3):
-                            dP[a, b] = coef_k * dP[a, b] + coef_w * dW[a, b]
-                elif not plain:
-                    for a in range(3):
-                        for b in range(3):
-                            dP[a, b] = coef_k * dP[a, b]
-                for b in range(3):
-                    dF[c, b] = 0.0
-                for i in range(4):
-                    for a in range(3):
-                        Ke[3 * i + a, col] = sv * (dP[a, 0] * grads[e, i, 0]
-                                                   + dP[a, 1] * grads[e, i, 1]
-                                                   + dP[a, 2] * grads[e, i, 2])
-                if not projected:
-                    for row in range(12):
-                        slot = slots[e, row, col]
-                        if slot >= 0:
-                            data[slot] += Ke[row, col]
+        rot_e = rot[e] if coef_w != 0.0 else no_rot
         if not projected:
+            for j in range(4):
+                for c in range(3):
+                    col = 3 * j + c
+                    # dF for a unit displacement of node j along axis c: row c holds grad N_j.
+                    for b in range(3):
+                        dF[c, b] = grads[e, j, b]
+                    _tangent_direction(law, F, R, S, rot_e, dF, dP, dW, mu[e], lam[e], A, Mm, w,
+                                       coef_k, coef_w)
+                    for b in range(3):
+                        dF[c, b] = 0.0
+                    for i in range(4):
+                        for a in range(3):
+                            slot = slots[e, 3 * i + a, col]
+                            if slot >= 0:
+                                data[slot] += sv * (dP[a, 0] * grads[e, i, 0]
+                                                    + dP[a, 1] * grads[e, i, 1]
+                                                    + dP[a, 2] * grads[e, i, 2])
             continue
-        # KV = K_e V_e (free columns only), then out += V_e^T KV (free rows only).
-        for row in range(12):
-            for j in range(r):
-                KV[row, j] = 0.0
-        for jn in range(4):
-            n = tets[e, jn]
-            if kind[n] >= 0:
-                continue
+        if law == 0:
             for c in range(3):
-                col = 3 * jn + c
-                for row in range(12):
-                    kv = Ke[row, col]
-                    if kv != 0.0:
-                        for j in range(r):
-                            KV[row, j] += kv * V[n, c, j]
+                for d in range(3):
+                    dF[c, d] = 1.0
+                    _tangent_direction(law, F, R, S, rot_e, dF, dP, dW, mu[e], lam[e], A, Mm, w,
+                                       coef_k, coef_w)
+                    dF[c, d] = 0.0
+                    for a in range(3):
+                        for b in range(3):
+                            C[3 * a + b, 3 * c + d] = dP[a, b]
+        else:
+            C[:, :] = 0.0
+            nh_tangent_tensor(F, S, mu[e], lam[e], coef_k, C)
+            if coef_w != 0.0:
+                warped_tangent_tensor(rot_e, mu[e], lam[e], coef_w, C)
+        for ab in range(9):
+            for j in range(r):
+                B[ab, j] = 0.0
         for i in range(4):
             n = tets[e, i]
             if kind[n] >= 0:
                 continue
             for a in range(3):
-                row = 3 * i + a
-                for j1 in range(r):
-                    vj = V[n, a, j1]
-                    if vj != 0.0:
-                        for j2 in range(r):
-                            out[j1, j2] += vj * KV[row, j2]
+                for b in range(3):
+                    g = grads[e, i, b]
+                    for j in range(r):
+                        B[3 * a + b, j] += V[n, a, j] * g
+        for ab in range(9):
+            for j in range(r):
+                s = 0.0
+                for cd in range(9):
+                    s += C[ab, cd] * B[cd, j]
+                CB[ab, j] = sv * s
+        # Reductions into a scalar: an update of out by rows would not vectorise (aliasing).
+        for j1 in range(r):
+            for j2 in range(r):
+                s = 0.0
+                for ab in range(9):
+                    s += B[ab, j1] * CB[ab, j2]
+                out[j1, j2] += s
     return inverted
 
 

@@ -31,15 +31,19 @@ __all__: list[str] = []
 
 
 @njit(cache=True)
-def local_positions(q, u, kind, base, V, offset, origin, K, K2, rest, out):
-    """Positions (n_loc, 3) of the local nodes for reduced coordinates q and servo angles u."""
+def local_positions(q, u, count, kind, base, V, offset, origin, K, K2, rest, out):
+    """Positions of the first ``count`` local nodes for reduced coordinates q and servo angles u.
+
+    The element nodes come first (``ReducedTripodModel.n_element_nodes`` of them; what a
+    residual needs), then the top piece's other nodes (needed only for the output).
+    """
     r = q.size
     sines = np.empty(3)
     cosines = np.empty(3)
     for k in range(3):
         sines[k] = np.sin(rest + u[k])
         cosines[k] = 1.0 - np.cos(rest + u[k])
-    for n in range(kind.size):
+    for n in range(count):
         k = kind[n]
         if k < 0:
             for a in range(3):
@@ -58,20 +62,12 @@ def local_positions(q, u, kind, base, V, offset, origin, K, K2, rest, out):
 
 
 @njit(cache=True)
-def local_velocities(dq, h, kind, V, x_new, x_old, out):
-    """Velocities of the local nodes: V dq / h for free nodes, (x_new - x_old) / h for clamps."""
-    r = dq.size
+def local_velocities(h, x_new, x_old, count, out):
+    """Velocities (x_new - x_old) / h of the first ``count`` local nodes (= V dq / h on free nodes)."""
     inv = 1.0 / h
-    for n in range(kind.size):
-        if kind[n] < 0:
-            for a in range(3):
-                s = 0.0
-                for j in range(r):
-                    s += V[n, a, j] * dq[j]
-                out[n, a] = s * inv
-        else:
-            for a in range(3):
-                out[n, a] = (x_new[n, a] - x_old[n, a]) * inv
+    for n in range(count):
+        for a in range(3):
+            out[n, a] = (x_new[n, a] - x_old[n, a]) * inv
 
 
 @njit(cache=True)
@@ -128,15 +124,15 @@ def _matvec(A, x, out):
 
 
 @njit(cache=True)
-def _residual(law, q, dq, qd, u_new, h, kind, base, V, offset, origin, K, K2, rest, tets, grads,
-              vol, mu, lam, weights, Mr, load, alpha, beta, rot, no_rot, x_old, x_new, v_loc,
-              work, fr, res):
+def _residual(law, q, dq, qd, u_new, h, count, kind, base, V, offset, origin, K, K2, rest, tets,
+              grads, vol, mu, lam, weights, Mr, load, alpha, beta, rot, no_rot, x_old, x_new,
+              v_loc, work, fr, res):
     """res = M_r ((1 + h alpha) dq - h qd) + h^2 (f~(q + dq) - load); returns the inverted count."""
     r = q.size
     for j in range(r):
         work[j] = q[j] + dq[j]
-    local_positions(work, u_new, kind, base, V, offset, origin, K, K2, rest, x_new)
-    local_velocities(dq, h, kind, V, x_new, x_old, v_loc)
+    local_positions(work, u_new, count, kind, base, V, offset, origin, K, K2, rest, x_new)
+    local_velocities(h, x_new, x_old, count, v_loc)
     for j in range(r):
         fr[j] = 0.0
     _, inverted = reduced_forces(law, x_new, v_loc, beta, rot, tets, grads, vol, mu, lam, weights,
@@ -170,10 +166,11 @@ def _bfgs_inverse_update(H, s, y, Hy):
 
 
 @njit(cache=True)
-def implicit_euler_step(law, q, qd, qdd, u_old, u_new, h, kind, base, V, offset, origin, K, K2, rest,
-                        tets, grads, vol, mu, lam, weights, Mr, load, alpha, beta, rot, jinv,
-                        jinfo, tol, max_iterations, refactor_cost, x_old, x_new, v_loc):
-    """One implicit Euler step of the reduced model; q, qd, qdd, rot, jinv, jinfo, x_old updated in place.
+def implicit_euler_step(law, q, qd, qdd, u_old, u_new, h, count, kind, base, V, offset, origin, K,
+                        K2, rest, tets, grads, vol, mu, lam, weights, Mr, load, alpha, beta, rot,
+                        rot_out, jinv, jinfo, tol, max_iterations, refactor_cost, x_old, x_new,
+                        v_loc):
+    """One implicit Euler step of the reduced model; q, qd, qdd, jinv, jinfo, x_old updated in place.
 
     Solves the Galerkin projection of the FEM integrator's scaled residual,
 
@@ -188,7 +185,11 @@ def implicit_euler_step(law, q, qd, qdd, u_old, u_new, h, kind, base, V, offset,
     rate would cost more than ``refactor_cost`` force evaluations. ``jinfo`` = [h, theta]. Stop
     test on |delta|_2 (a bound of the largest nodal increment, V orthonormal) with Hairer and
     Wanner's estimate theta / (1 - theta) |delta| <= tol, as the FEM integrator.
-    ``x_old`` holds the local positions at the start of the step (updated to the end).
+    ``x_old`` must hold the local positions at the start of the step (q, u_old); on success it
+    holds those at the end (all local nodes, the top piece's included, for the output) and
+    ``rot_out`` the sampled elements' rotations there (the damping of the next step); on failure
+    q, qd, qdd and ``x_old`` may be left part-way. ``count``: the element nodes (the first local
+    nodes), all a residual needs.
 
     Returns (status, iterations, rebuilds): status 0 converged, 1 inverted element, 2 no
     convergence in ``max_iterations``.
@@ -203,21 +204,20 @@ def implicit_euler_step(law, q, qd, qdd, u_old, u_new, h, kind, base, V, offset,
     y = np.empty(r)
     Hy = np.empty(r)
     no_rot = np.empty((1, 3, 3))
-    local_positions(q, u_old, kind, base, V, offset, origin, K, K2, rest, x_old)
     rebuilds = 0
     if jinfo[0] != h:
         rebuilds += 1
-        if _rebuild_jacobian(law, q, u_old, h, kind, base, V, offset, origin, K, K2, rest, tets,
-                             grads, vol, mu, lam, weights, Mr, alpha, beta, rot, jinv,
+        if _rebuild_jacobian(law, q, u_old, h, count, kind, base, V, offset, origin, K, K2, rest,
+                             tets, grads, vol, mu, lam, weights, Mr, alpha, beta, rot, jinv,
                              x_new) != 0:
             return 1, 0, rebuilds
         jinfo[0] = h
     # The FEM integrator's predictor: dq = h qd + h^2 qdd.
     for j in range(r):
         dq[j] = h * qd[j] + h * h * qdd[j]
-    if _residual(law, q, dq, qd, u_new, h, kind, base, V, offset, origin, K, K2, rest, tets,
-                 grads, vol, mu, lam, weights, Mr, load, alpha, beta, rot, no_rot, x_old, x_new,
-                 v_loc, work, fr, res):
+    if _residual(law, q, dq, qd, u_new, h, count, kind, base, V, offset, origin, K, K2, rest,
+                 tets, grads, vol, mu, lam, weights, Mr, load, alpha, beta, rot, no_rot, x_old,
+                 x_new, v_loc, work, fr, res):
         return 1, 0, rebuilds
     _matvec(jinv, res, delta)
     norm = 0.0
@@ -238,9 +238,9 @@ def implicit_euler_step(law, q, qd, qdd, u_old, u_new, h, kind, base, V, offset,
         iterations += 1
         for j in range(r):
             dq[j] += delta[j]
-        if _residual(law, q, dq, qd, u_new, h, kind, base, V, offset, origin, K, K2, rest, tets,
-                     grads, vol, mu, lam, weights, Mr, load, alpha, beta, rot, no_rot, x_old,
-                     x_new, v_loc, work, fr, res_new):
+        if _residual(law, q, dq, qd, u_new, h, count, kind, base, V, offset, origin, K, K2,
+                     rest, tets, grads, vol, mu, lam, weights, Mr, load, alpha, beta, rot, no_rot,
+                     x_old, x_new, v_loc, work, fr, res_new):
             return 1, iterations, rebuilds
         for j in range(r):
             y[j] = res_new[j] - res[j]
@@ -259,9 +259,9 @@ def implicit_euler_step(law, q, qd, qdd, u_old, u_new, h, kind, base, V, offset,
             rebuilds += 1
             for j in range(r):
                 work[j] = q[j] + dq[j]
-            if _rebuild_jacobian(law, work, u_new, h, kind, base, V, offset, origin, K, K2,
-                                 rest, tets, grads, vol, mu, lam, weights, Mr, alpha, beta, rot,
-                                 jinv, x_new) != 0:
+            if _rebuild_jacobian(law, work, u_new, h, count, kind, base, V, offset, origin, K,
+                                 K2, rest, tets, grads, vol, mu, lam, weights, Mr, alpha, beta,
+                                 rot, jinv, x_new) != 0:
                 return 1, iterations, rebuilds
             _matvec(jinv, res, work)
             new_norm = 0.0
@@ -281,19 +281,19 @@ def implicit_euler_step(law, q, qd, qdd, u_old, u_new, h, kind, base, V, offset,
         q[j] += dq[j]
         qdd[j] = (dq[j] / h - qd[j]) / h
         qd[j] = dq[j] / h
-    local_positions(q, u_new, kind, base, V, offset, origin, K, K2, rest, x_old)
+    local_positions(q, u_new, kind.size, kind, base, V, offset, origin, K, K2, rest, x_old)
     if beta != 0.0:
         # The damping of the next step uses the rotations at its start (as the FEM integrator).
-        kernels.element_rotations(x_old, tets, grads, rot)
+        kernels.element_rotations(x_old, tets, grads, rot_out)
     return 0, iterations, rebuilds
 
 
 @njit(cache=True)
-def _rebuild_jacobian(law, q, u, h, kind, base, V, offset, origin, K, K2, rest, tets, grads, vol,
-                      mu, lam, weights, Mr, alpha, beta, rot, jinv, work):
+def _rebuild_jacobian(law, q, u, h, count, kind, base, V, offset, origin, K, K2, rest, tets, grads,
+                      vol, mu, lam, weights, Mr, alpha, beta, rot, jinv, work):
     """jinv = ((1 + h alpha) M_r + h^2 K~(q, u) + h beta K~_w)^-1; returns the inverted count."""
     r = q.size
-    local_positions(q, u, kind, base, V, offset, origin, K, K2, rest, work)
+    local_positions(q, u, count, kind, base, V, offset, origin, K, K2, rest, work)
     J = np.zeros((r, r))
     inverted = reduced_tangent(law, work, rot, tets, grads, vol, mu, lam, weights, kind, V,
                                h * h, h * beta, J)

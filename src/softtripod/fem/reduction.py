@@ -245,8 +245,11 @@ class ReducedTripodModel:
     def _setup_online(self) -> None:
         tripod, model = self.tripod, self._model
         tets = model._tets[self.elements]
-        nodes = np.unique(np.concatenate([tets.ravel(), tripod.top_nodes]))
+        # The sampled elements' nodes first (all a residual needs), then the rest of the top piece.
+        element_nodes = np.unique(tets)
+        nodes = np.concatenate([element_nodes, np.setdiff1d(tripod.top_nodes, element_nodes)])
         self.local_nodes = nodes
+        self.n_element_nodes = int(element_nodes.size)
         local = np.full(tripod.n_nodes, -1, dtype=np.int64)
         local[nodes] = np.arange(nodes.size)
         self.s_tets = np.ascontiguousarray(local[tets])
@@ -282,7 +285,7 @@ class ReducedTripodModel:
         """Positions (n_local, 3) of the local nodes (sampled elements' and top piece's), mm."""
         out = np.empty((self.local_nodes.size, 3))
         rk.local_positions(np.ascontiguousarray(q, float), np.ascontiguousarray(u, float),
-                           self.kind, self.base_local, self.V_local, self.offset, self.origin,
+                           self.local_nodes.size, self.kind, self.base_local, self.V_local, self.offset, self.origin,
                            self.K, self.K2, self.rest_angle, out)
         return out
 

@@ -52,8 +52,8 @@ __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "r
 TRAINING_VERSION = 1
 _NEWTON_TOL_MM = 1e-4
 _MAX_ITERATIONS = 40
-#: Cost of rebuilding the reduced Jacobian in force evaluations (its tangent kernel costs about
-#: 2 (12 + 12 r) / (1 + 12 r) as much per element; 20 at r = 30).
+#: Cost of rebuilding the reduced Jacobian in force evaluations (medium mesh, r = 20: the tangent
+#: 0.22 ms, a damped force 0.04 ms; the step time is flat in it between 3 and 20).
 _REFACTOR_COST = 6.0
 
 
@@ -500,6 +500,10 @@ class ReducedTripodPlant(_SubsteppingPlant):
         self._qd = np.zeros(rom.r)
         self._qdd = np.zeros(rom.r)
         self._rot = rom.element_rotations(q, u0)
+        self._rot_next = np.empty_like(self._rot)
+        self._kernel_model = (rom.n_element_nodes, rom.kind, rom.base_local, rom.V_local,
+                              rom.offset, rom.origin, rom.K, rom.K2, rom.rest_angle, rom.s_tets,
+                              rom.s_grads, rom.s_vol, rom.s_mu, rom.s_lam, rom.weights)
         self._x_old = rom.local_positions(q, u0)
         self._x_new = np.empty_like(self._x_old)
         self._v_loc = np.empty_like(self._x_old)
@@ -515,7 +519,7 @@ class ReducedTripodPlant(_SubsteppingPlant):
         _fit_markers(self._x_old, self.reduced.top_local, tripod._top_centred,
                      tripod._marker_offsets, out)
         self._markers = out
-        return out.mean(axis=0)
+        return (out[0] + out[1] + out[2]) / 3.0  # the markers' mean (NumPy's mean costs 6 us)
 
     def _substep(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray) -> None:
         """One reduced implicit Euler step to t + h (a failed one leaves the state at t)."""
@@ -534,19 +538,19 @@ class ReducedTripodPlant(_SubsteppingPlant):
                     load += scale * unit
         else:
             load = self._gravity
-        q, qd, qdd, rot = self._q.copy(), self._qd.copy(), self._qdd.copy(), self._rot.copy()
+        q, qd, qdd = self._q.copy(), self._qd.copy(), self._qdd.copy()
         status, iterations, refactors = rk.implicit_euler_step(
-            rom.law_id, q, qd, qdd, u_from, u_to, h, rom.kind, rom.base_local, rom.V_local,
-            rom.offset, rom.origin, rom.K, rom.K2, rom.rest_angle, rom.s_tets, rom.s_grads,
-            rom.s_vol, rom.s_mu, rom.s_lam, rom.weights, self._Mr, load,
-            rom._model.rayleigh_mass, rom._model.rayleigh_stiffness, rot, self._jinv,
-            self._jinfo, _NEWTON_TOL_MM, _MAX_ITERATIONS, _REFACTOR_COST, self._x_old,
-            self._x_new, self._v_loc)
+            rom.law_id, q, qd, qdd, u_from, u_to, h, *self._kernel_model, self._Mr, load,
+            rom._model.rayleigh_mass, rom._model.rayleigh_stiffness, self._rot, self._rot_next,
+            self._jinv, self._jinfo, _NEWTON_TOL_MM, _MAX_ITERATIONS, _REFACTOR_COST,
+            self._x_old, self._x_new, self._v_loc)
         self.newton_iterations += iterations
         self.refactorizations += refactors
         converged = status == 0 and np.isfinite(q).all()
         if converged:
-            self._q, self._qd, self._qdd, self._rot = q, qd, qdd, rot
+            self._q, self._qd, self._qdd = q, qd, qdd
+            if rom._model.rayleigh_stiffness != 0.0:
+                self._rot, self._rot_next = self._rot_next, self._rot
         else:
             # The kernel leaves x_old at the end state only on success; restore the start.
             self._x_old = rom.local_positions(self._q, u_from)
