@@ -7,12 +7,14 @@ import pytest
 
 from softtripod import scenarios
 from softtripod.errors import DataFileError
-from softtripod.fem.reduction import ReducedTripodModel, ReductionSettings, ecsw_weights, pod_basis
+from softtripod.fem.reduction import (ReducedTripodModel, ReductionSettings, ecsw_weights,
+                                      enrich_basis, pod_basis)
 from softtripod.fem.tripod import Tripod
 from softtripod.simulation.disturbances import AddedMass, Push
 from softtripod.simulation.fem_plant import FemPlantConfig, FemTripodPlant
 from softtripod.simulation.reduced_plant import (ReducedPlantConfig, ReducedTripodPlant,
-                                                 TrainingRun, run_inputs)
+                                                 TrainingRun, perturbation_displacements,
+                                                 run_inputs, training_runs)
 
 #: Training poses (rad): rest, equal arms up and down, one arm at a time, a mixed pose.
 POSES = np.radians([[0, 0, 0], [10, 10, 10], [25, 25, 25], [-15, -15, -15], [20, 0, 0],
@@ -217,3 +219,64 @@ def test_reproduce_plant_override_reaches_every_experiment():
         for exp in EXPERIMENTS:
             table = scenario_table(reduced, exp, "proposed", None, quick)["plant"]
             assert table["kind"] == "reduced" and table["mesh"] == "coarse"
+
+
+def test_enriched_basis_holds_the_perturbation_shapes_and_stays_orthonormal(rng):
+    V, _ = np.linalg.qr(rng.normal(size=(60, 5)))
+    inside = V @ rng.normal(size=(5, 2))                   # already in span(V): adds nothing
+    outside = rng.normal(size=(60, 3))
+    Vp = enrich_basis(V, np.hstack([inside, outside, np.zeros((60, 1))]))
+    assert Vp.shape == (60, 8)
+    np.testing.assert_array_equal(Vp[:, :5], V)            # the POD modes are kept as they are
+    np.testing.assert_allclose(Vp.T @ Vp, np.eye(8), atol=1e-12)
+    np.testing.assert_allclose(Vp @ (Vp.T @ outside), outside, atol=1e-10)
+
+
+def test_perturbation_pairs_of_the_training_runs_are_on_the_snapshot_grid():
+    """Every pair names settled snapshots at the same angles, inside its run."""
+    runs = training_runs()
+    pairs = [(run, pair) for run in runs for pair in run.perturbation_pairs]
+    assert len(pairs) == 12  # three pushes and one mass on each leg
+    for run, (loaded, free) in pairs:
+        assert 0.0 <= free < loaded <= run.duration_s
+        np.testing.assert_allclose(run.angles(loaded), run.angles(free), atol=1e-12)
+        pushes = [d for d in run.disturbances if isinstance(d, Push)]
+        masses = [d for d in run.disturbances if isinstance(d, AddedMass)]
+        assert all(d.scale(free) == 0.0 for d in pushes)
+        assert any(d.scale(loaded) == 1.0 for d in pushes) or any(
+            d.active(loaded) and not d.active(free) for d in masses)
+    # Displacements come out as loaded minus free snapshot, on the runs' own rows.
+    x = np.arange(2 * 200 * 3, dtype=float).reshape(2 * 200, 1, 3)
+    names = [run.name for run in runs[:1]] + ["push-leg1"]
+    snaps = {"x": x, "run": np.repeat([0, 1], 200), "names": names}
+    push = next(run for run in runs if run.name == "push-leg1")
+    d = perturbation_displacements(snaps, [runs[0], push], every=2)
+    assert d.shape == (3, 1, 3)
+    np.testing.assert_array_equal(d[0], x[200 + 27] - x[200 + 9])  # 0.54 s and 0.18 s
+
+
+def test_perturbation_modes_carry_a_push_the_pod_basis_misses(trained):
+    """A push held at rest: with its own displacement in the basis the reduced P under it is close."""
+    tripod, _, xs = trained
+    push = Push(0.1, 0.5, (-500.0, -1000.0, 0.0), 1, 0.8, 0.05)
+    run = TrainingRun("push", 0.6, lambda t: np.zeros(3), (push,), ((0.5, 0.08),))
+    full = run_inputs(FemTripodPlant(FemPlantConfig(), (push,), tripod=tripod), run, 0.01, 2, True)
+    snaps = {"x": np.concatenate([xs, full["x"]]), "run": np.r_[np.zeros(len(xs), int),
+                                                                 np.ones(len(full["x"]), int)],
+             "names": ["poses", "push"]}
+    us = np.concatenate([np.concatenate([POSES, np.zeros((len(xs) - len(POSES), 3))]),
+                         full["u"]])
+    shapes = perturbation_displacements(snaps, [TrainingRun("poses", 1.0, run.angles), run], 2)
+    # A coarse energy criterion, as the full training set's large motions make it for pushes.
+    settings = ReductionSettings(energy_tolerance=1e-3, ecsw_tolerance=1e-2)
+    errors = {}
+    for label, perturbations in (("pod", None), ("enriched", shapes)):
+        model = ReducedTripodModel.train(tripod, snaps["x"], us, settings,
+                                         perturbations=perturbations)
+        red = run_inputs(ReducedTripodPlant(ReducedPlantConfig(), (push,), model=model), run)
+        errors[label] = float(np.linalg.norm(red["P"][-10] - full["P"][-10]))  # t = 0.5 s
+        assert model.info["perturbation_modes"] == (0 if perturbations is None else 1)
+    sag = float(np.linalg.norm(full["P"][-10] - full["P"][0]))
+    assert sag > 0.5
+    # measured: 0.055 mm without, 0.0003 mm with the push's own displacement
+    assert errors["enriched"] < 0.01 * sag and errors["enriched"] < 0.1 * errors["pod"], errors

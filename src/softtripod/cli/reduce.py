@@ -40,6 +40,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help=f"POD energy criterion (default {defaults.energy_tolerance:g})")
     parser.add_argument("--ecsw-tolerance", type=float, default=defaults.ecsw_tolerance,
                         help=f"ECSW relative fit residual (default {defaults.ecsw_tolerance:g})")
+    parser.add_argument("--no-perturbation-modes", action="store_true",
+                        help="POD modes only: leave out the training pushes' and masses' own "
+                             "displacements (a smaller, faster model, less accurate under them)")
     parser.add_argument("--no-report", action="store_true", help="skip the validation runs")
     parser.add_argument("--no-sweep", action="store_true",
                         help="skip the basis-size and sampled-element sweep of the report")
@@ -63,13 +66,15 @@ def run(args: argparse.Namespace) -> int:
 
     from .._io import check_output_file
     from ..experiments.manifest import EXPERIMENTS
-    from ..fem.reduction import ReducedTripodModel, ReductionSettings
+    from ..fem.reduction import ReductionSettings
     from ..simulation.fem_plant import FemPlantConfig
-    from ..simulation.reduced_plant import _tripod_of, collect_snapshots, training_runs
+    from ..simulation.reduced_plant import (_tripod_of, collect_snapshots, holdout_runs,
+                                            train_model, training_runs)
 
     out = check_output_file(args.out, create_parent=True)
     settings = ReductionSettings(energy_tolerance=args.energy_tolerance,
-                                 ecsw_tolerance=args.ecsw_tolerance)
+                                 ecsw_tolerance=args.ecsw_tolerance,
+                                 perturbation_modes=not args.no_perturbation_modes)
     config = FemPlantConfig(mesh=args.mesh)
     tripod = _tripod_of(config)
     runs = training_runs(tripod.geometry)
@@ -88,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     bar.close()
     snapshot_s = time.perf_counter() - tic
     tic = time.perf_counter()
-    model = ReducedTripodModel.train(tripod, snaps["x"], snaps["u"], settings)
+    model = train_model(tripod, snaps, settings)
     train_s = time.perf_counter() - tic
     model.info.update({"snapshot_s": float(snaps["wall_s"].sum()), "snapshot_wall_s": snapshot_s,
                        "snapshots_cached": bool(snaps["cached"]), "train_s": train_s,
@@ -102,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments.reduction_report import validate_reduced_model
 
     report_dir = out.with_name(f"{out.stem}-report")
-    steps = 3 + (1 if experiments else 0) + 2 * len(experiments) + (0 if args.no_sweep else 1)
+    steps = (len(holdout_runs()) + (1 if experiments else 0) + 2 * len(experiments)
+             + (0 if args.no_sweep else 1))
     bar = tqdm(total=steps, desc="validation", unit="run", disable=args.no_progress,
                dynamic_ncols=True)
     state = {"last": None}

@@ -249,8 +249,9 @@ def validate_reduced_model(rom, model_file, fem_config, out_dir, experiments=Non
         s = np.asarray(rom.info["singular_values"])
         left = 1.0 - np.cumsum(s ** 2) / np.sum(s ** 2)
         by_modes, by_samples = [], []
-        for r in sorted({max(2, rom.r // 3), max(3, rom.r // 2), max(4, (3 * rom.r) // 4), rom.r,
-                         min(rom.r + 8, s.size)}):
+        pod = int(rom.info.get("pod_modes", rom.r))  # the POD part; perturbation modes on top
+        for r in sorted({max(2, pod // 3), max(3, pod // 2), max(4, (3 * pod) // 4), pod,
+                         min(pod + 8, s.size)}):
             eps = float(max(left[r - 1], 1e-15)) * 0.999
             settings = dataclasses.replace(base, energy_tolerance=min(eps, 0.5), max_modes=r)
             by_modes.append(_sweep_point(tripod, snaps, settings, run, full, red_config))
@@ -268,12 +269,11 @@ def validate_reduced_model(rom, model_file, fem_config, out_dir, experiments=Non
 
 def _sweep_point(tripod, snaps, settings, run, full, red_config) -> dict:
     from ..errors import SimulationDiverged
-    from ..fem.reduction import ReducedTripodModel
-    from ..simulation.reduced_plant import ReducedTripodPlant, run_inputs
+    from ..simulation.reduced_plant import ReducedTripodPlant, run_inputs, train_model
 
     tic = time.perf_counter()
     try:
-        model = ReducedTripodModel.train(tripod, snaps["x"], snaps["u"], settings)
+        model = train_model(tripod, snaps, settings)
     except SimulationDiverged as exc:
         return {"r": settings.max_modes, "n_sampled": 0, "ecsw_tolerance": settings.ecsw_tolerance,
                 "energy_tolerance": settings.energy_tolerance, "rms_pct": float("nan"),
@@ -305,8 +305,10 @@ def _fmt(value, digits=2) -> str:
 def _markdown(rep: dict, model_name: str) -> str:
     info = rep["info"]
     lines = [f"# Reduced-order tripod: validation ({rep['mesh']} mesh)", "",
-             f"Model `{model_name}`: basis r = {rep['r']} POD modes of the free nodes "
-             f"(captured energy {info.get('captured_energy', 1.0):.7f}), "
+             f"Model `{model_name}`: basis of r = {rep['r']} modes of the free nodes, "
+             f"{info.get('pod_modes', rep['r'])} by POD (captured energy "
+             f"{info.get('captured_energy', 1.0):.7f}) and "
+             f"{info.get('perturbation_modes', 0)} from the training perturbations, "
              f"{rep['n_sampled']} ECSW elements of {rep['n_elements']} "
              f"(fit residual {_fmt(info.get('ecsw_residual'), 4)}), "
              f"{rep['local_nodes']} nodes reconstructed online of {rep['n_nodes']}.", "",

@@ -48,11 +48,13 @@ from ..errors import ConfigError, DataFileError, SimulationDiverged
 from . import reduced_kernels as rk
 from .tripod import CONTINUATION_RAD, Tripod, continuation
 
-__all__ = ["ReductionSettings", "ReducedTripodModel", "pod_basis", "ecsw_weights",
+__all__ = ["ReductionSettings", "ReducedTripodModel", "pod_basis", "enrich_basis", "ecsw_weights",
            "REDUCTION_FORMAT"]
 
 #: Version of the reduced model's file format and training (part of the cache key).
-REDUCTION_FORMAT = 1
+REDUCTION_FORMAT = 2
+#: Singular value below which a perturbation direction missing from the POD basis is dropped.
+PERTURBATION_CUTOFF = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +73,10 @@ class ReductionSettings:
         Snapshots (evenly spread over the training runs) used by the ECSW fit.
     snapshot_every : int
         Keep every n-th control step of the training runs as a POD snapshot.
+    perturbation_modes : bool
+        Append the training perturbations' own displacements (pushes, added masses) to the POD
+        basis (:func:`enrich_basis`). Their energy is small beside the arms' motion, so the
+        energy criterion alone drops most of them.
     """
 
     energy_tolerance: float = 1e-5
@@ -78,6 +84,7 @@ class ReductionSettings:
     ecsw_tolerance: float = 1e-2
     ecsw_snapshots: int = 240
     snapshot_every: int = 2
+    perturbation_modes: bool = True
 
     def __post_init__(self):
         owner = "ReductionSettings"
@@ -87,6 +94,9 @@ class ReductionSettings:
         if not 0.0 < self.ecsw_tolerance < 1.0:
             raise ConfigError(f"The 'ecsw_tolerance' parameter of {owner} must be in (0, 1); "
                               f"got {self.ecsw_tolerance!r}")
+        if not isinstance(self.perturbation_modes, bool):
+            raise ConfigError(f"The 'perturbation_modes' parameter of {owner} must be a boolean; "
+                              f"got {self.perturbation_modes!r}")
         for name in ("max_modes", "ecsw_snapshots", "snapshot_every"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
@@ -119,6 +129,38 @@ def pod_basis(snapshots: np.ndarray, energy_tolerance: float, max_modes: int):
     r = int(np.searchsorted(-left, -energy_tolerance) + 1)
     r = max(1, min(r, max_modes, s.size))
     return np.ascontiguousarray(U[:, :r]), s
+
+
+def enrich_basis(V: np.ndarray, shapes: np.ndarray, cutoff: float = PERTURBATION_CUTOFF):
+    """Orthonormal V_+ = [V, W]: the directions of ``shapes`` that V misses, appended.
+
+    Each shape is scaled to unit norm and projected out of span(V); W holds the left singular
+    vectors of these residuals with singular value at least ``cutoff`` (a direction below it
+    carries less than that fraction of any one shape). V's columns are kept as they are.
+
+    Parameters
+    ----------
+    V : ndarray, shape (n_dofs, r)
+        Orthonormal basis.
+    shapes : ndarray, shape (n_dofs, m)
+        Displacements to represent, mm (zero columns are ignored).
+
+    Returns
+    -------
+    ndarray, shape (n_dofs, r + k)
+        Orthonormal columns, dimensionless.
+    """
+    shapes = np.asarray(shapes, float)
+    norms = np.linalg.norm(shapes, axis=0)
+    shapes = shapes[:, norms > 0.0] / norms[norms > 0.0]
+    if shapes.shape[1] == 0:
+        return V
+    residual = shapes - V @ (V.T @ shapes)
+    U, s, _ = np.linalg.svd(residual, full_matrices=False)
+    W = U[:, s >= cutoff]
+    W -= V @ (V.T @ W)  # once more against round-off, then orthonormal
+    W, _ = np.linalg.qr(W)
+    return np.ascontiguousarray(np.hstack([V, W]))
 
 
 def ecsw_weights(G: np.ndarray, b: np.ndarray, tolerance: float, candidates=None,
@@ -409,8 +451,9 @@ class ReducedTripodModel:
     # --- training --------------------------------------------------------------------------
     @classmethod
     def train(cls, tripod: Tripod, positions: np.ndarray, angles: np.ndarray,
-              settings: ReductionSettings | None = None, progress=None) -> "ReducedTripodModel":
-        """POD and ECSW from full-FEM snapshots.
+              settings: ReductionSettings | None = None, progress=None,
+              perturbations: np.ndarray | None = None) -> "ReducedTripodModel":
+        """POD (enriched with the perturbations' displacements) and ECSW from full-FEM snapshots.
 
         Parameters
         ----------
@@ -424,6 +467,11 @@ class ReducedTripodModel:
             Tolerances.
         progress : callable(str), optional
             Told each stage's name.
+        perturbations : ndarray, shape (m, N, 3), optional
+            Displacements caused by the training perturbations alone (a loaded snapshot minus
+            the unloaded one at the same servo angles), mm; with
+            ``settings.perturbation_modes`` the directions the POD basis misses are appended
+            (:func:`enrich_basis`).
         """
         import time
 
@@ -437,6 +485,10 @@ class ReducedTripodModel:
         tell("POD")
         D = (positions[:, free] - xbar[free]).reshape(positions.shape[0], -1).T
         V, s = pod_basis(D, settings.energy_tolerance, settings.max_modes)
+        r_pod = V.shape[1]
+        if settings.perturbation_modes and perturbations is not None and len(perturbations):
+            shapes = np.asarray(perturbations, float)[:, free].reshape(len(perturbations), -1).T
+            V = enrich_basis(V, shapes)
         r = V.shape[1]
         V3 = V.reshape(free.size, 3, r)
         t_pod = time.perf_counter() - tic
@@ -481,7 +533,8 @@ class ReducedTripodModel:
         elements, weights, residual = ecsw_weights(G, b, settings.ecsw_tolerance, candidates)
         t_ecsw = time.perf_counter() - tic
         energy = np.cumsum(s ** 2) / np.sum(s ** 2)
-        info = {"singular_values": s.tolist(), "captured_energy": float(energy[r - 1]),
+        info = {"singular_values": s.tolist(), "captured_energy": float(energy[r_pod - 1]),
+                "pod_modes": int(r_pod), "perturbation_modes": int(r - r_pod),
                 "ecsw_residual": residual, "ecsw_rows": int(G.shape[0]),
                 "n_snapshots": int(positions.shape[0]), "n_ecsw_snapshots": int(row),
                 "n_ecsw_skipped": int(skipped),

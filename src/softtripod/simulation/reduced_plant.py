@@ -46,7 +46,8 @@ from .fem_plant import DEFAULT_INTERNAL_DT_S, FemPlantConfig, FemTripodPlant, _S
 from .plant import Plant
 
 __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "reduced_model",
-           "TrainingRun", "training_runs", "holdout_runs", "collect_snapshots", "TRAINING_VERSION"]
+           "TrainingRun", "training_runs", "holdout_runs", "collect_snapshots",
+           "perturbation_displacements", "train_model", "TRAINING_VERSION"]
 
 #: Version of the training set (part of the cache keys).
 TRAINING_VERSION = 1
@@ -149,12 +150,17 @@ class TrainingRun:
         Servo angles at time t, rad from the rest pose.
     disturbances : tuple of Push or AddedMass
         Perturbations of the run.
+    perturbation_pairs : tuple of (float, float)
+        (t_loaded, t_free), s: times at the same servo angles with a perturbation settled and
+        before it; the difference of the two snapshots is that perturbation's own displacement
+        (:func:`perturbation_displacements`).
     """
 
     name: str
     duration_s: float
     angles: Callable[[float], np.ndarray]
     disturbances: tuple = ()
+    perturbation_pairs: tuple = ()
 
 
 def _multisine(seed: int, n_sines: int = 4, f_lo: float = 0.3, f_hi: float = 8.0):
@@ -207,6 +213,10 @@ def training_runs(geometry=None) -> list[TrainingRun]:
     - a 20 g mass on the middle of each leg, with a slow swing of the arms;
     - two random multi-sines (4 sines of 0.3-8 Hz per motor, 8 s).
 
+    The push and mass runs name the snapshot pairs that isolate each perturbation's own
+    displacement (the push at full force for 0.29 s, the mass on for 0.48 s; the unloaded
+    snapshot just before, at the same angles).
+
     Parameters
     ----------
     geometry : TripodGeometry, optional
@@ -240,23 +250,33 @@ def training_runs(geometry=None) -> list[TrainingRun]:
 
         def angles(t, raised=raised):
             return raised(max(0.0, t - 1.5))
-        runs.append(TrainingRun(f"push-leg{leg}", 2.8, angles, pushes))
+        runs.append(TrainingRun(f"push-leg{leg}", 2.8, angles, pushes,
+                                ((0.54, 0.18), (1.24, 0.88), (2.34, 1.98))))
     for leg in (1, 2, 3):
         def swing(t, leg=leg):
             phase = 2.0 * np.pi * np.arange(3) / 3.0 + leg
             return np.radians(10.0 + 10.0 * np.sin(2.0 * np.pi * 0.7 * max(0.0, t - 0.8) + phase)
                               * (t > 0.8))
-        runs.append(TrainingRun(f"mass-leg{leg}", 2.5, swing, (AddedMass(0.02, leg, 0.5, 0.3),)))
+        runs.append(TrainingRun(f"mass-leg{leg}", 2.5, swing, (AddedMass(0.02, leg, 0.5, 0.3),),
+                                ((0.78, 0.28),)))
     for seed in (1, 2):
         runs.append(TrainingRun(f"multisine-{seed}", 8.0, _multisine(seed)))
     return runs
 
 
 def holdout_runs() -> list[TrainingRun]:
-    """Inputs not used for training: two other random multi-sines (5 s) and a faster one."""
+    """Inputs not used for training: two other random multi-sines (5 s), a faster one, and
+    perturbations where none was trained (a 0.8 N push at 65 % of leg 2 and a 15 g mass at 70 %
+    of leg 3, the arms swinging 20 +- 5 deg at 0.5 Hz)."""
+    def swing(t: float) -> np.ndarray:
+        return np.radians(20.0 + 5.0 * np.sin(np.pi * t + 2.0 * np.pi * np.arange(3) / 3.0))
+
+    perturbations = (Push(0.6, 0.6, (300.0, -700.0, -200.0), 2, 0.65, 0.05),
+                     AddedMass(0.015, 3, 0.7, 1.6))
     return [TrainingRun("holdout-multisine-7", 5.0, _multisine(7)),
             TrainingRun("holdout-multisine-8", 5.0, _multisine(8)),
-            TrainingRun("holdout-fast-9", 4.0, _multisine(9, n_sines=3, f_lo=2.0, f_hi=12.0))]
+            TrainingRun("holdout-fast-9", 4.0, _multisine(9, n_sines=3, f_lo=2.0, f_hi=12.0)),
+            TrainingRun("holdout-push-mass", 3.0, swing, perturbations)]
 
 
 def run_inputs(plant: Plant, run: TrainingRun, dt_s: float = 0.01, every: int = 1,
@@ -351,6 +371,45 @@ def collect_snapshots(config: FemPlantConfig, every: int = 2, progress=None,
     return out
 
 
+def perturbation_displacements(snaps: dict, runs: list[TrainingRun], every: int,
+                               dt_s: float = 0.01) -> np.ndarray:
+    """x(t_loaded) - x(t_free) (mm, shape (m, N, 3)) for every perturbation pair of ``runs``.
+
+    Parameters
+    ----------
+    snaps : dict
+        :func:`collect_snapshots` of these runs ("x", "run", "names").
+    runs : list of TrainingRun
+        The training runs (their ``perturbation_pairs``).
+    every : int
+        The snapshots' spacing in control steps of ``dt_s`` s.
+    """
+    spacing = every * dt_s
+    out = []
+    for i, run in enumerate(runs):
+        if not run.perturbation_pairs:
+            continue
+        if snaps["names"][i] != run.name:
+            raise DataFileError(f"snapshot run {i} is {snaps['names'][i]!r}, not {run.name!r}")
+        rows = np.flatnonzero(snaps["run"] == i)
+        for pair in run.perturbation_pairs:
+            k_loaded, k_free = (int(round(t / spacing)) for t in pair)
+            if max(k_loaded, k_free) >= rows.size or any(
+                    abs(k * spacing - t) > 1e-9 for k, t in zip((k_loaded, k_free), pair)):
+                raise ConfigError(f"{run.name}: perturbation pair {pair} is not on the "
+                                  f"{spacing:g} s snapshot grid of the run")
+            out.append(snaps["x"][rows[k_loaded]] - snaps["x"][rows[k_free]])
+    return np.asarray(out).reshape(len(out), *snaps["x"].shape[1:])
+
+
+def train_model(tripod: Tripod, snaps: dict, settings: ReductionSettings) -> ReducedTripodModel:
+    """POD (with the perturbation displacements of :func:`training_runs`) and ECSW on ``snaps``."""
+    runs = training_runs(tripod.geometry)
+    perturbations = perturbation_displacements(snaps, runs, settings.snapshot_every)
+    return ReducedTripodModel.train(tripod, snaps["x"], snaps["u"], settings,
+                                    perturbations=perturbations)
+
+
 def model_path(config: FemPlantConfig, settings: ReductionSettings | None = None) -> Path:
     """Cache path of the reduced model of this tripod and these settings."""
     from ..fem.meshing import cache_dir
@@ -396,7 +455,7 @@ def reduced_model(config: FemPlantConfig, settings: ReductionSettings | None = N
     snaps = collect_snapshots(config, settings.snapshot_every, progress, use_cache)
     t_snap = _time.perf_counter() - tic
     tic = _time.perf_counter()
-    model = ReducedTripodModel.train(tripod, snaps["x"], snaps["u"], settings)
+    model = train_model(tripod, snaps, settings)
     model.info["train_s"] = _time.perf_counter() - tic
     model.info["snapshot_s"] = float(np.sum(snaps["wall_s"]))
     model.info["snapshot_runs"] = snaps["names"]
