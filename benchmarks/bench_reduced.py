@@ -7,11 +7,13 @@
 Both plants follow the same 10 s inputs in 10 ms control steps (internal implicit Euler steps of
 10 ms, the plants' default): the working-point excitation of ``bench_fem_tripod.py`` (1 Hz,
 12 +- 6 deg, phase-shifted per servo) and a held-out random multi-sine of the reduced model's
-validation. Printed per input and plant: the wall time per 10 ms step (``time.perf_counter_ns``
-around ``plant.step``, median and total over the run), the real-time factor (simulated over
-compute time), the ratio of the full FEM's time to the reduced model's, and the error of P
-against the full model (RMS and maximum, % of the run's motion range). The goal of the issue:
-at least 1000 x real time (a 10 s run in under 10 ms) for a reduced model of the medium mesh,
+validation. Two reduced models of the mesh run: the default one (POD modes and the training
+perturbations' modes) and the POD-only one (``softtripod reduce --no-perturbation-modes``).
+Printed per input and plant: the wall time per 10 ms step (``time.perf_counter_ns`` around
+``plant.step``, median and total over the run), the real-time factor (simulated over compute
+time), the ratio of the full FEM's time to the reduced model's, and the error of P against the
+full model (RMS and maximum, % of the run's motion range). The goal of the issue: at least
+1000 x real time (a 10 s run in under 10 ms) for a reduced model of the medium mesh,
 single-threaded.
 """
 
@@ -30,7 +32,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from softtripod.experiments.reduction_report import error_figures  # noqa: E402
-from softtripod.fem.reduction import ReducedTripodModel  # noqa: E402
+from softtripod.fem.reduction import ReducedTripodModel, ReductionSettings  # noqa: E402
 from softtripod.simulation.fem_plant import FemPlantConfig, FemTripodPlant  # noqa: E402
 from softtripod.simulation.reduced_plant import (ReducedPlantConfig, ReducedTripodPlant,  # noqa: E402
                                                  _tripod_of, holdout_runs, reduced_model)
@@ -65,35 +67,44 @@ def main() -> None:
     tripod = _tripod_of(config)
     rom = (ReducedTripodModel.load(args.model, tripod) if args.model
            else reduced_model(config, tripod=tripod))
-    print(f"{args.mesh} mesh: {tripod.n_nodes} nodes, {tripod.mesh.n_tets} tets; reduced: r = {rom.r}, "
-          f"{rom.n_sampled} sampled elements, {rom.local_nodes.size} local nodes")
+    pod_only = reduced_model(config, ReductionSettings(perturbation_modes=False), tripod=tripod)
+    models = [("reduced", rom), ("POD only", pod_only)]
+    print(f"{args.mesh} mesh: {tripod.n_nodes} nodes, {tripod.mesh.n_tets} tets")
+    for label, model in models:
+        print(f"  {label}: r = {model.r} ({model.info.get('pod_modes', model.r)} POD), "
+              f"{model.n_sampled} sampled elements, {model.local_nodes.size} local nodes")
     print(f"load average at start: {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)")
     n = int(round(args.duration / DT_S))
     held = holdout_runs()[0]
     inputs = [("working point 12+-6 deg, 1 Hz", working_point), (held.name, held.angles)]
     # Warm-up: compile (numba cache) and fill the caches outside the timings.
-    warm = ReducedTripodPlant(ReducedPlantConfig(mesh=args.mesh), model=rom)
-    play(warm, working_point, 5)
+    for _, model in models:
+        play(ReducedTripodPlant(ReducedPlantConfig(mesh=args.mesh), model=model), working_point, 5)
     for name, angles in inputs:
         full = FemTripodPlant(config, tripod=tripod)
         P_full, t_full = play(full, angles, n)
-        red = ReducedTripodPlant(ReducedPlantConfig(mesh=args.mesh), model=rom)
-        P_red, t_red = play(red, angles, n)
-        err = error_figures(P_full, P_red)
         print(f"\ninput: {name}, {args.duration:g} s in {DT_S * 1e3:g} ms steps")
-        for label, t in (("full FEM", t_full), ("reduced", t_red)):
-            total = float(t.sum())
-            print(f"  {label:>8}: median {statistics.median(t) * 1e6:9.1f} us/step, total "
-                  f"{total * 1e3:9.1f} ms for {args.duration:g} s -> "
-                  f"{args.duration / total:8.1f} x real time")
-        print(f"  ratio full / reduced: {t_full.sum() / t_red.sum():.1f} x (medians "
-              f"{statistics.median(t_full) / statistics.median(t_red):.1f} x); goal 1000 x real "
-              f"time: {'met' if args.duration / t_red.sum() >= 1000 else 'not met'}")
-        print(f"  reduced: {red.newton_iterations / n:.2f} Newton iterations and "
-              f"{red.refactorizations / n:.3f} Jacobian rebuilds per step")
-        print(f"  error of P: RMS {err['rms_mm']:.3f} mm = {err['rms_pct']:.2f} %, max "
-              f"{err['max_mm']:.3f} mm = {err['max_pct']:.2f} % of the {err['range_mm']:.2f} mm range")
+        report("full FEM", t_full, args.duration)
+        for label, model in models:
+            red = ReducedTripodPlant(ReducedPlantConfig(mesh=args.mesh), model=model)
+            P_red, t_red = play(red, angles, n)
+            err = error_figures(P_full, P_red)
+            report(label, t_red, args.duration)
+            print(f"    ratio full / {label}: {t_full.sum() / t_red.sum():.1f} x (medians "
+                  f"{statistics.median(t_full) / statistics.median(t_red):.1f} x); goal 1000 x "
+                  f"real time: {'met' if args.duration / t_red.sum() >= 1000 else 'not met'}")
+            print(f"    {red.newton_iterations / n:.2f} Newton iterations and "
+                  f"{red.refactorizations / n:.3f} Jacobian rebuilds per step")
+            print(f"    error of P: RMS {err['rms_mm']:.3f} mm = {err['rms_pct']:.2f} %, max "
+                  f"{err['max_mm']:.3f} mm = {err['max_pct']:.2f} % of the {err['range_mm']:.2f} "
+                  f"mm range")
     print(f"\nload average at end: {os.getloadavg()[0]:.1f}")
+
+
+def report(label: str, t: np.ndarray, duration: float) -> None:
+    total = float(t.sum())
+    print(f"  {label:>8}: median {statistics.median(t) * 1e6:9.1f} us/step, total "
+          f"{total * 1e3:9.1f} ms for {duration:g} s -> {duration / total:8.1f} x real time")
 
 
 if __name__ == "__main__":

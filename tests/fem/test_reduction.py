@@ -280,3 +280,24 @@ def test_perturbation_modes_carry_a_push_the_pod_basis_misses(trained):
     assert sag > 0.5
     # measured: 0.055 mm without, 0.0003 mm with the push's own displacement
     assert errors["enriched"] < 0.01 * sag and errors["enriched"] < 0.1 * errors["pod"], errors
+
+
+@pytest.mark.slow
+def test_validation_report_from_a_relative_folder(trained, tmp_path, monkeypatch):
+    """What ``softtripod reduce`` writes, run from the user's folder with relative paths."""
+    from softtripod.experiments.reduction_report import validate_reduced_model
+
+    tripod, rom, _ = trained
+    monkeypatch.chdir(tmp_path)
+    rom.save("rom.npz")
+    rep = validate_reduced_model(rom, "rom.npz", FemPlantConfig(), "rom-report", ["step_y"],
+                                 controllers=("proposed",), sweep=False)
+    assert (tmp_path / "rom-report" / "report.md").is_file()
+    assert (tmp_path / "rom-report" / "validation.json").is_file()
+    assert {row["name"] for row in rep["holdout"]} >= {"holdout-push-mass"}
+    (row,) = rep["experiments"]
+    # The replay is the model's own error: far below the closed loops' difference's scale here.
+    assert 0.0 < row["replay"]["rms_pct"] < 5.0 and row["replay"]["range_mm"] > 5.0
+    assert np.isfinite(row["sensitivity"]["rms_pct"]) and np.isfinite(row["rms_pct"])
+    text = (tmp_path / "rom-report" / "report.md").read_text()
+    assert "open loop" in text and "sensitivity" in text

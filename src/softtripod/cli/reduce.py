@@ -1,11 +1,13 @@
 """``softtripod reduce --mesh medium --out MODEL.npz``: build the reduced-order FEM tripod.
 
 Runs the full FEM on the training inputs (snapshots cached beside the meshes), computes the POD
-basis and the ECSW elements, writes MODEL.npz (usable as ``[plant] kind = "reduced"``,
-``model = "MODEL.npz"``) and, unless ``--no-report``, a validation report beside it
-(``MODEL-report/report.md`` with figures): P(t) of the reduced model against the full one on
-held-out inputs and on every paper experiment in closed loop, and the error against basis size
-and number of sampled elements.
+basis (with the training perturbations' own displacements appended) and the ECSW elements,
+writes MODEL.npz (usable as ``[plant] kind = "reduced"``, ``model = "MODEL.npz"``) and, unless
+``--no-report``, a validation report beside it (``MODEL-report/report.md`` with figures): P(t)
+of the reduced model against the full one on held-out inputs (a held-out push and mass
+included), on every paper experiment (its servo angles replayed open loop, and in closed loop
+beside the full closed loop's own sensitivity), and the error against basis size and number of
+sampled elements.
 """
 
 from __future__ import annotations

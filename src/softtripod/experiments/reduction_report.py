@@ -7,7 +7,8 @@ configuration, :func:`validate_reduced_model` runs side by side, on the same inp
   used in training), in 10 ms control steps;
 - every paper experiment (the shipped ``paper/*.toml``, the manifest's controller tables) in closed loop
   with the servo and motion-capture chain, and the full closed loop's servo angles replayed open
-  loop into both plants, for the proposed controller and the PID (the PID with
+  loop into both plants, and the full closed loop against itself with Newton's tolerance halved
+  (the closed loop's own sensitivity), for the proposed controller and the PID (the PID with
   its rule gains, ``[controllers.pid]``, not the reproduction's tuned ones), every controller on
   the model identified on the full FEM of this mesh as the reproduction identifies it (the "kit"
   excitation, ``identification/`` beside the report);
@@ -181,7 +182,7 @@ def validate_reduced_model(rom, model_file, fem_config, out_dir, experiments=Non
     from .manifest import EXPERIMENTS
 
     tell = progress or (lambda what: None)
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).resolve()  # scenarios resolve the model path from their own folder
     out_dir.mkdir(parents=True, exist_ok=True)
     experiments = list(EXPERIMENTS if experiments is None else experiments)
     tripod = rom.tripod
@@ -228,11 +229,20 @@ def validate_reduced_model(rom, model_file, fem_config, out_dir, experiments=Non
                                     np.asarray(rf.u_applied, float))
                       for kind, table in (("full", fem_table), ("reduced", red_table))}
             open_loop = error_figures(replay["full"], replay["reduced"])
+            # The closed loop's own sensitivity: the full model against itself with Newton's
+            # tolerance halved (P moves by less than that tolerance per step).
+            rs, ms, _ = _closed_loop(exp, ctrl, {**fem_table,
+                                                 "newton_tol_mm": fem_config.newton_tol_mm / 2},
+                                     model_path)
+            ns = min(len(rf.t), len(rs.t))
+            floor = error_figures(rf.P_true[:ns], rs.P_true[:ns])
             row = {"experiment": exp, "controller": ctrl,
                    **error_figures(rf.P_true[:n], rr.P_true[:n]), "full_s": wf, "reduced_s": wr,
                    "metrics_full": mf, "metrics_reduced": mr,
                    "replay": {k: open_loop[k] for k in ("range_mm", "rms_mm", "max_mm", "rms_pct",
-                                                        "max_pct")}}
+                                                        "max_pct")},
+                   "sensitivity": {"rms_pct": floor["rms_pct"], "max_pct": floor["max_pct"],
+                                   "metrics": ms}}
             report["experiments"].append(row)
             if ctrl == controllers[0]:
                 plots.append((exp, rf.t[:n], rf.P_true[:n], rr.P_true[:n]))
@@ -331,19 +341,25 @@ def _markdown(rep: dict, model_name: str) -> str:
                   "Open loop: the servo angles of the full model's closed-loop run replayed into "
                   "both plants (the reduced model's own error on that input). Closed loop: each "
                   "plant in its own loop (servo and motion capture, the same noise seeds), where "
-                  "the controller also reacts to the difference.", "",
+                  "the controller also reacts to the difference. Sensitivity: the full model's "
+                  "closed loop against itself with Newton's tolerance halved, the difference "
+                  "any model short of a bitwise copy makes (settling: full / halved tolerance).",
+                  "",
                   "| experiment | controller | open loop: range (mm) / RMS % / max % | "
-                  "closed loop: range (mm) / RMS % / max % | settling full / reduced (s) | "
+                  "closed loop: range (mm) / RMS % / max % | sensitivity: RMS % / max % | "
+                  "settling full / reduced (s) | settling, sensitivity (s) | "
                   "RMS tracking full / reduced (mm) | wall full / reduced (s) |",
-                  "|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|"]
         for row in rep["experiments"]:
             mf, mr = row["metrics_full"], row["metrics_reduced"]
-            ol = row["replay"]
+            ol, sens = row["replay"], row["sensitivity"]
             lines.append(
                 f"| {row['experiment']} | {row['controller']} | {_fmt(ol['range_mm'])} / "
                 f"{_fmt(ol['rms_pct'])} / {_fmt(ol['max_pct'])} | {_fmt(row['range_mm'])} / "
                 f"{_fmt(row['rms_pct'])} / {_fmt(row['max_pct'])} | "
+                f"{_fmt(sens['rms_pct'])} / {_fmt(sens['max_pct'])} | "
                 f"{_fmt(mf.get('settling_time_s'))} / {_fmt(mr.get('settling_time_s'))} | "
+                f"{_fmt(mf.get('settling_time_s'))} / {_fmt(sens['metrics'].get('settling_time_s'))} | "
                 f"{_fmt(mf.get('rms_error_mm'), 3)} / {_fmt(mr.get('rms_error_mm'), 3)} | "
                 f"{_fmt(row['full_s'], 1)} / {_fmt(row['reduced_s'], 1)} |")
         lines += ["", "![experiments](experiments.png)", ""]

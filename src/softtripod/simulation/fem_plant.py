@@ -37,6 +37,8 @@ __all__ = ["FemPlantConfig", "FemTripodPlant", "build_fem_plant", "shared_tripod
 
 #: Default internal FEM step, s: chosen by the study in docs/fem_convergence.md.
 DEFAULT_INTERNAL_DT_S = 0.01
+#: Newton's stopping tolerance of the FEM and reduced plants, mm.
+DEFAULT_NEWTON_TOL_MM = 1e-4
 
 #: Times an internal step may be halved when the integrator fails.
 _MAX_HALVINGS = 6
@@ -80,6 +82,8 @@ class FemPlantConfig:
     top_piece_young_kPa : float
         Young's modulus of the printed top piece's elements, kPa (2.5e4 = 100 x silicone: rigid
         to 0.06 mm in a 15 deg servo step, see :mod:`softtripod.fem.tripod`).
+    newton_tol_mm : float
+        Newton's stopping tolerance on the largest nodal increment, mm (1e-4).
     """
 
     mesh: Literal["coarse", "medium", "fine"] = "coarse"
@@ -92,10 +96,12 @@ class FemPlantConfig:
     integrator: Literal["implicit-euler", "newmark"] = "implicit-euler"
     internal_dt_s: float = DEFAULT_INTERNAL_DT_S
     top_piece_young_kPa: float = 2.5e4
+    newton_tol_mm: float = DEFAULT_NEWTON_TOL_MM
 
     def __post_init__(self):
         owner = "FemPlantConfig"
-        for name in ("young_kPa", "mass_kg", "internal_dt_s", "top_piece_young_kPa"):
+        for name in ("young_kPa", "mass_kg", "internal_dt_s", "top_piece_young_kPa",
+                     "newton_tol_mm"):
             check_positive(getattr(self, name), name, owner)
         for name in ("damping", "mass_damping"):
             value = getattr(self, name)
@@ -357,7 +363,7 @@ class FemTripodPlant(_SubsteppingPlant):
         from ..fem import integrators
         cls = {"implicit-euler": integrators.ImplicitEuler,
                "newmark": integrators.Newmark}[self.config.integrator]
-        integ = cls(self._model, self.tripod.fixed_nodes)
+        integ = cls(self._model, self.tripod.fixed_nodes, newton_tol_mm=self.config.newton_tol_mm)
         integ.reset(x, v)
         return integ
 

@@ -42,7 +42,8 @@ from ..fem.reduction import REDUCTION_FORMAT, ReducedTripodModel, ReductionSetti
 from ..fem.tripod import Tripod, _fit_markers
 from ..model.angles import U_MAX_RAD, U_MIN_RAD
 from .disturbances import AddedMass, Push
-from .fem_plant import DEFAULT_INTERNAL_DT_S, FemPlantConfig, FemTripodPlant, _SubsteppingPlant
+from .fem_plant import (DEFAULT_INTERNAL_DT_S, DEFAULT_NEWTON_TOL_MM, FemPlantConfig,
+                        FemTripodPlant, _SubsteppingPlant)
 from .plant import Plant
 
 __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "reduced_model",
@@ -51,7 +52,6 @@ __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "r
 
 #: Version of the training set (part of the cache keys).
 TRAINING_VERSION = 1
-_NEWTON_TOL_MM = 1e-4
 _MAX_ITERATIONS = 40
 #: Cost of rebuilding the reduced Jacobian in force evaluations (medium mesh, r = 20: the tangent
 #: 0.22 ms, a damped force 0.04 ms; the step time is flat in it between 3 and 20).
@@ -74,6 +74,8 @@ class ReducedPlantConfig:
         The FEM plant's default scheme (the only one the reduced plant has).
     internal_dt_s : float
         Largest internal step, s (0.01).
+    newton_tol_mm : float
+        Newton's stopping tolerance on |dq|_2 (a bound of the largest nodal increment), mm (1e-4).
     model : str, optional
         Path of a reduced model (.npz) for this tripod; default: built on first use and cached.
     """
@@ -88,6 +90,7 @@ class ReducedPlantConfig:
     integrator: Literal["implicit-euler"] = "implicit-euler"
     internal_dt_s: float = DEFAULT_INTERNAL_DT_S
     top_piece_young_kPa: float = 2.5e4
+    newton_tol_mm: float = DEFAULT_NEWTON_TOL_MM
     model: str | None = None
 
     def __post_init__(self):
@@ -334,6 +337,8 @@ def collect_snapshots(config: FemPlantConfig, every: int = 2, progress=None,
     """
     from ..fem.meshing import cache_dir
 
+    # Snapshots are taken at the default Newton tolerance whatever the plant's (the cache key).
+    config = dataclasses.replace(config, newton_tol_mm=DEFAULT_NEWTON_TOL_MM)
     tripod = _tripod_of(config)
     key = hashlib.sha256(json.dumps({"tripod": tripod_key(tripod), "every": every,
                                      "training": TRAINING_VERSION,
@@ -403,7 +408,17 @@ def perturbation_displacements(snaps: dict, runs: list[TrainingRun], every: int,
 
 
 def train_model(tripod: Tripod, snaps: dict, settings: ReductionSettings) -> ReducedTripodModel:
-    """POD (with the perturbation displacements of :func:`training_runs`) and ECSW on ``snaps``."""
+    """POD (with the perturbation displacements of :func:`training_runs`) and ECSW on ``snaps``.
+
+    Parameters
+    ----------
+    tripod : Tripod
+        The full model the snapshots are of.
+    snaps : dict
+        :func:`collect_snapshots` of :func:`training_runs`.
+    settings : ReductionSettings
+        Tolerances (``snapshot_every`` must be the snapshots' spacing).
+    """
     runs = training_runs(tripod.geometry)
     perturbations = perturbation_displacements(snaps, runs, settings.snapshot_every)
     return ReducedTripodModel.train(tripod, snaps["x"], snaps["u"], settings,
@@ -601,7 +616,7 @@ class ReducedTripodPlant(_SubsteppingPlant):
         status, iterations, refactors = rk.implicit_euler_step(
             rom.law_id, q, qd, qdd, u_from, u_to, h, *self._kernel_model, self._Mr, load,
             rom._model.rayleigh_mass, rom._model.rayleigh_stiffness, self._rot, self._rot_next,
-            self._jinv, self._jinfo, _NEWTON_TOL_MM, _MAX_ITERATIONS, _REFACTOR_COST,
+            self._jinv, self._jinfo, self.config.newton_tol_mm, _MAX_ITERATIONS, _REFACTOR_COST,
             self._x_old, self._x_new, self._v_loc)
         self.newton_iterations += iterations
         self.refactorizations += refactors
