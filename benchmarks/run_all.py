@@ -19,7 +19,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 BENCHMARKS = ["bench_differentiators.py", "bench_controller.py", "bench_closed_loop.py",
-              "bench_fem_core.py", "bench_fem_tripod.py", "bench_robot_loop.py", "bench_engine.py"]
+              "bench_fem_core.py", "bench_fem_tripod.py", "bench_reduced.py", "bench_robot_loop.py",
+              "bench_engine.py"]
 
 
 def machine_description() -> str:

@@ -53,9 +53,11 @@ __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "r
 #: Version of the training set (part of the cache keys).
 TRAINING_VERSION = 1
 _MAX_ITERATIONS = 40
-#: Cost of rebuilding the reduced Jacobian in force evaluations (medium mesh, r = 20: the tangent
-#: 0.22 ms, a damped force 0.04 ms; the step time is flat in it between 3 and 20).
-_REFACTOR_COST = 6.0
+#: Rebuild the reduced Jacobian when the iterations left would cost more force evaluations than
+#: this. A rebuild costs about 7 (medium mesh, r = 32: tangent 0.69 ms, damped force 0.07 ms
+#: plus positions 0.02 ms), but the BFGS-corrected inverse converges well enough that 20 runs
+#: 10-17 % faster than 6 on slow and fast inputs alike (the same results to 4e-4 mm).
+_REFACTOR_COST = 20.0
 
 
 @dataclasses.dataclass(frozen=True)
