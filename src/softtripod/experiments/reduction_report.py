@@ -175,7 +175,7 @@ def validate_reduced_model(rom, model_file, fem_config, out_dir, experiments=Non
     dict
         Everything the report states (also written as ``validation.json``).
     """
-    from ..fem.reduction import ReducedTripodModel, ReductionSettings
+    from ..fem.reduction import ReductionSettings
     from ..simulation.fem_plant import FemTripodPlant
     from ..simulation.reduced_plant import (ReducedPlantConfig, ReducedTripodPlant,
                                             collect_snapshots, holdout_runs, run_inputs)
@@ -359,7 +359,8 @@ def _markdown(rep: dict, model_name: str) -> str:
                 f"{_fmt(row['rms_pct'])} / {_fmt(row['max_pct'])} | "
                 f"{_fmt(sens['rms_pct'])} / {_fmt(sens['max_pct'])} | "
                 f"{_fmt(mf.get('settling_time_s'))} / {_fmt(mr.get('settling_time_s'))} | "
-                f"{_fmt(mf.get('settling_time_s'))} / {_fmt(sens['metrics'].get('settling_time_s'))} | "
+                f"{_fmt(mf.get('settling_time_s'))} / "
+                f"{_fmt(sens['metrics'].get('settling_time_s'))} | "
                 f"{_fmt(mf.get('rms_error_mm'), 3)} / {_fmt(mr.get('rms_error_mm'), 3)} | "
                 f"{_fmt(row['full_s'], 1)} / {_fmt(row['reduced_s'], 1)} |")
         lines += ["", "![experiments](experiments.png)", ""]

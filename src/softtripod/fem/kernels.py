@@ -398,7 +398,7 @@ def warped_tangent_tensor(R, mu, lam, coef, C):
 
 @njit(cache=True, inline="always")
 def _tangent_direction(law, F, R, S, rot_e, dF, dP, dW, mu, lam, A, Mm, w, coef_k, coef_w):
-    """dP = coef_k dP_law(F; dF) + coef_w R sigma0(sym(R^T dF)) R (the warped part if coef_w != 0)."""
+    """dP = coef_k dP_law(F; dF) + coef_w R sigma0(sym(R^T dF)) (the warped part if coef_w != 0)."""
     if law == 0:
         _corot_dstress(R, S, dF, dP, mu, lam, A, Mm, w)
     else:
@@ -427,7 +427,8 @@ def assemble_tangents(law, x, rot, tets, grads, vol, mu, lam, weights, scale, ki
     B^T C B with B (9, r) = dF/dq (the free nodes' basis rows times their shape gradients) and
     C (9, 9) = dP/dF (closed form for the Neo-Hookean and warped parts, nine directional
     derivatives for the co-rotational law): K_e = G^T C G with G = dF/dx_e, so the two are
-    equal, and B^T C B costs 81 r + 9 r^2 products where V_e^T K_e V_e costs 144 r + 12 r^2. ``weights`` (M,) scale each element (empty: every element by ``scale``).
+    equal, and B^T C B costs 81 r + 9 r^2 products where V_e^T K_e V_e costs 144 r + 12 r^2.
+    ``weights`` (M,) scale each element (empty: every element by ``scale``).
     Returns the inverted count.
     """
     F = np.empty((3, 3))

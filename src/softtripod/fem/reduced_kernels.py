@@ -63,7 +63,7 @@ def local_positions(q, u, count, kind, base, V, offset, origin, K, K2, rest, out
 
 @njit(cache=True)
 def local_velocities(h, x_new, x_old, count, out):
-    """Velocities (x_new - x_old) / h of the first ``count`` local nodes (= V dq / h on free nodes)."""
+    """Velocities (x_new - x_old) / h of the first ``count`` local nodes (V dq / h on free ones)."""
     inv = 1.0 / h
     for n in range(count):
         for a in range(3):
@@ -170,7 +170,7 @@ def implicit_euler_step(law, q, qd, qdd, u_old, u_new, h, count, kind, base, V, 
                         K2, rest, tets, grads, vol, mu, lam, weights, Mr, load, alpha, beta, rot,
                         rot_out, jinv, jinfo, tol, max_iterations, refactor_cost, x_old, x_new,
                         v_loc):
-    """One implicit Euler step of the reduced model; q, qd, qdd, jinv, jinfo, x_old updated in place.
+    """One implicit Euler step of the reduced model; q, qd, qdd, jinv, jinfo, x_old updated.
 
     Solves the Galerkin projection of the FEM integrator's scaled residual,
 

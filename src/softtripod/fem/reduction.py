@@ -327,8 +327,8 @@ class ReducedTripodModel:
         """Positions (n_local, 3) of the local nodes (sampled elements' and top piece's), mm."""
         out = np.empty((self.local_nodes.size, 3))
         rk.local_positions(np.ascontiguousarray(q, float), np.ascontiguousarray(u, float),
-                           self.local_nodes.size, self.kind, self.base_local, self.V_local, self.offset, self.origin,
-                           self.K, self.K2, self.rest_angle, out)
+                           self.local_nodes.size, self.kind, self.base_local, self.V_local,
+                           self.offset, self.origin, self.K, self.K2, self.rest_angle, out)
         return out
 
     def full_positions(self, q, u) -> np.ndarray:

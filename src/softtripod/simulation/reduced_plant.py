@@ -444,8 +444,9 @@ def reduced_model(config: FemPlantConfig, settings: ReductionSettings | None = N
     """The reduced model of the tripod of ``config``: loaded from the cache or built (and cached).
 
     Building runs the full FEM on :func:`training_runs` (snapshots cached too), then POD and ECSW
-    (:meth:`ReducedTripodModel.train`). ``info`` of the result gains "snapshot_s" (full runs) and
-    "train_s".
+    (:func:`train_model`). ``info`` of the result gains "snapshot_s" (the full runs' time when
+    they were taken), "snapshot_wall_s" (this call's, small when they were cached),
+    "snapshots_cached" and "train_s".
 
     Parameters
     ----------
@@ -475,6 +476,8 @@ def reduced_model(config: FemPlantConfig, settings: ReductionSettings | None = N
     model = train_model(tripod, snaps, settings)
     model.info["train_s"] = _time.perf_counter() - tic
     model.info["snapshot_s"] = float(np.sum(snaps["wall_s"]))
+    model.info["snapshot_wall_s"] = t_snap
+    model.info["snapshots_cached"] = bool(snaps["cached"])
     model.info["snapshot_runs"] = snaps["names"]
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)
