@@ -69,7 +69,8 @@ def loop_run(endpoints: dict, duration_s: float, rate_hz: float, log: Path) -> d
         "model": "synthetic", "controller": CONTROLLER, **tables,
         "loop": {"rate_hz": rate_hz, "duration_s": duration_s, "log_path": str(log),
                  "status_interval_s": 0.0},
-        "reference": {"kind": "steps", "steps": [[0.5, 0.0, 27.0, 0.0]]}})   # 3 mm down from flat
+        "reference": {"kind": "step", "relative": True,                       # 3 mm down at 0.5 s
+                      "steps": [{"time_s": 0.5, "point_mm": [0.0, -3.0, 0.0]}]}})
     summary = run_robot(cfg, status_stream=None, handle_signals=False)
     return {**summary.timing, "cycles": summary.cycles, "final_error_mm": summary.final_error_mm}
 
