@@ -81,3 +81,30 @@ def test_quick_reproduction_on_the_fem_tripod(tmp_path):
     assert [c.strip() for c in rows["step_y"][:2]] == ["1", "1"]
     for zone in ("zone1", "zone2", "zone3"):
         assert rows[zone][1].strip() == "0" and 1.0 < float(rows[zone][2]) < 3.0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_quick_reproduction_on_the_reduced_plant_as_a_user_runs_it(tmp_path):
+    """``softtripod reproduce --quick --plant reduced`` in a subprocess, from an empty folder."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(sys.executable).with_name("softtripod")
+    cli = [str(script)] if script.exists() else [sys.executable, "-m", "softtripod.cli.main"]
+    proc = subprocess.run(cli + ["reproduce", "--quick", "--plant", "reduced", "--out", "results",
+                                 "--no-progress"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=840)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = tmp_path / "results"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert tuple(metrics) == EXPERIMENTS
+    assert all(values["rms_error_mm"] is not None for runs in metrics.values()
+               for values in runs.values())
+    assert "'kind': 'reduced'" in (out / "report.md").read_text()
+    # The claims that hold with a margin, as on the full FEM (measured here: push recovery
+    # 0.005 s, mass 0.113 mm).
+    verdicts = {r.claim.key: r for r in evaluate_claims(metrics)}
+    for key in ("push_recovery", "mass_steady_state"):
+        assert verdicts[key].holds, f"{key}: measured {verdicts[key].measured}"
