@@ -48,14 +48,14 @@ def _port_free(port):
 
 
 @contextlib.contextmanager
-def _emulate(*args, duration_s=40):
+def _emulate(*args, duration_s=40, plant="nominal", ready_s=30.0):
     """Run ``softtripod emulate ARGS``; yield (process, its JSON line); always killed at the end."""
-    proc = subprocess.Popen(CLI + ["emulate", "--plant", "nominal", "--protocol", "kit", *args,
+    proc = subprocess.Popen(CLI + ["emulate", "--plant", plant, "--protocol", "kit", *args,
                                    "--duration", str(duration_s)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        ready, _, _ = select.select([proc.stdout], [], [], 30.0)
-        assert ready, "emulate printed nothing in 30 s"
+        ready, _, _ = select.select([proc.stdout], [], [], ready_s)
+        assert ready, f"emulate printed nothing in {ready_s:g} s"
         line = proc.stdout.readline()
         assert line, proc.stderr.read()
         yield proc, line.strip()
@@ -105,6 +105,28 @@ def _run_kit_against(tmp_path, command_port, data_port):
 @pytest.mark.timeout(120)
 def test_emulate_then_robot_on_fixed_free_ports(tmp_path):
     _run_kit_against(tmp_path, *_free_udp_ports(2))
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_emulate_the_reduced_tripod_then_robot(tmp_path):
+    """``emulate --plant reduced`` (its model built on first use when not cached) drives the kit."""
+    command_port, data_port = _free_udp_ports(2)
+    with _emulate("--command-port", str(command_port), "--data-port", str(data_port),
+                  plant="reduced", duration_s=200, ready_s=240.0) as (emu, line):
+        robot = _robot(tmp_path, json.loads(line)["serial"], line, "--duration", "2.5",
+                       "--summary", str(tmp_path / "summary.json"))
+        assert robot.returncode == 0, robot.stderr
+        assert emu.poll() is None
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["stop_reason"] == "duration" and summary["safe_pose_sent"]
+    log = read_robot_log(tmp_path / "log.csv")
+    control = log["event"] == "control"
+    assert control.sum() >= 0.8 * 2.5 * 120
+    P_y = log["P_y_mm"][control]
+    # At rest P_y is the reduced coarse tripod's 33.1 mm; kit.toml steps to 35 mm at t = 1 s
+    # (measured: 34.07 mm at 2.5 s).
+    assert abs(P_y[0] - 33.1) < 0.3 and P_y[-1] > P_y[0] + 0.5
 
 
 @pytest.mark.slow
