@@ -630,6 +630,7 @@ def element_stiffness_action(law, x, v, tets, grads, vol, mu, lam, out):
     tmp = np.empty((3, 3))
     A = np.empty((3, 3))
     Mm = np.empty((3, 3))
+    dW = np.empty((3, 3))
     w = np.empty(3)
     inverted = 0
     for e in range(tets.shape[0]):
@@ -637,15 +638,12 @@ def element_stiffness_action(law, x, v, tets, grads, vol, mu, lam, out):
         if law == 0:
             psi = _corot_stress(F, R, S, P, mu[e], lam[e], tmp)
         else:
-            psi = _nh_stress(F, R, P, mu[e], lam[e])
+            psi = _nh_stress(F, S, P, mu[e], lam[e])
         if not (_det3(F) > 0.0) or not np.isfinite(psi):
             inverted += 1
             continue
         _deformation_gradient(v, tets, grads, e, dF)  # dF = grad v
-        if law == 0:
-            _corot_dstress(R, S, dF, dP, mu[e], lam[e], A, Mm, w)
-        else:
-            _nh_dstress(F, R, dF, dP, mu[e], lam[e], A)
+        _tangent_direction(law, F, R, S, R, dF, dP, dW, mu[e], lam[e], A, Mm, w, 1.0, 0.0)
         ve = vol[e]
         for i in range(4):
             n = tets[e, i]
