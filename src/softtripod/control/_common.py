@@ -126,6 +126,13 @@ class LimitedController(Controller):
                                  f"got t={t!r} after t={t_prev!r}")
         return dt
 
+    def _step_inputs(self, y, t, ref, u_applied) -> tuple:
+        """The checked arguments of ``step``: (y (3,) mm, t s, ref (3, 3), u_applied (3,) rad)."""
+        self._dt(t)
+        owner = self._owner
+        return (vec3(y, "y", owner), float(t), mat33(ref, "ref", owner),
+                vec3(u_applied, "u_applied", owner))
+
     def replay(self, Y, t, refs, U) -> np.ndarray:
         """Commands for a recorded sequence, open loop (after :meth:`reset`); equal to stepping.
 

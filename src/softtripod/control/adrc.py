@@ -22,7 +22,7 @@ import numpy as np
 from .._validation import check_positive
 from ..model.checks import require_nominal_model
 from . import kernels as K
-from ._common import LimitedController, mat33, vec3
+from ._common import LimitedController
 from .gains import _per_axis, check_gains, gains_from_settling
 
 __all__ = ["ADRCController", "adrc_gains"]
@@ -117,12 +117,8 @@ class ADRCController(LimitedController):
 
     def step(self, y, t: float, ref, u_applied) -> np.ndarray:
         """One update: ``y`` mm at ``t`` s, ``ref`` rows (mm, mm/s, mm/s^2), ``u_applied`` rad -> u, rad (3,)."""
-        self._dt(t)
-        owner = self._owner
-        y = vec3(y, "y", owner)
-        ref = mat33(ref, "ref", owner)
-        ua = vec3(u_applied, "u_applied", owner)
-        self._check(K.adrc_step(self._prm, self._state, y, float(t), ref, ua), t)
+        y, t, ref, ua = self._step_inputs(y, t, ref, u_applied)
+        self._check(K.adrc_step(self._prm, self._state, y, t, ref, ua), t)
         return self._u.copy()
 
     def diagnostics(self) -> dict[str, np.ndarray]:

@@ -27,7 +27,7 @@ from .._validation import check_in_range, check_positive
 from ..errors import ParameterError, UnstableGainsError
 from ..model.checks import require_nominal_model
 from . import kernels as K
-from ._common import LimitedController, mat33, vec3
+from ._common import LimitedController
 from .gains import _normalised_settling, _per_axis
 
 __all__ = ["PIDController", "pid_gains_from_settling"]
@@ -159,12 +159,8 @@ class PIDController(LimitedController):
 
         ``u_applied`` (rad) is accepted for the common interface and not used.
         """
-        self._dt(t)
-        owner = self._owner
-        y = vec3(y, "y", owner)
-        ref = mat33(ref, "ref", owner)
-        ua = vec3(u_applied, "u_applied", owner)
-        self._check(K.pid_step(self._prm, self._state, y, float(t), ref, ua), t)
+        y, t, ref, ua = self._step_inputs(y, t, ref, u_applied)
+        self._check(K.pid_step(self._prm, self._state, y, t, ref, ua), t)
         return self._u.copy()
 
     def diagnostics(self) -> dict[str, np.ndarray]:

@@ -29,8 +29,7 @@ from .._validation import check_in_range, check_nonnegative, check_positive
 from ..errors import ParameterError, UnstableGainsError
 from ..model.checks import require_nominal_model
 from . import kernels as K
-from ._common import (LimitedController, check_differentiator, check_xi, homogeneous_records,
-                      mat33, vec3)
+from ._common import LimitedController, check_differentiator, check_xi, homogeneous_records
 from .gains import _per_axis
 
 __all__ = ["SlidingModeController", "smc_gains"]
@@ -142,12 +141,8 @@ class SlidingModeController(LimitedController):
 
     def step(self, y, t: float, ref, u_applied) -> np.ndarray:
         """One update: ``y`` mm at ``t`` s, ``ref`` rows (mm, mm/s, mm/s^2), ``u_applied`` rad -> u, rad (3,)."""
-        self._dt(t)
-        t = float(t)
+        y, t, ref, ua = self._step_inputs(y, t, ref, u_applied)
         owner = self._owner
-        y = vec3(y, "y", owner)
-        ref = mat33(ref, "ref", owner)
-        ua = vec3(u_applied, "u_applied", owner)
         if self._homogeneous:
             dprm, dst = self.differentiator.kernel()
             status = K.smc_step(self._prm, self._state, dprm, dst, y, t, ref, ua)
