@@ -34,7 +34,8 @@ def test_emulate_prints_endpoints_then_serves_both_protocols(protocol, serial):
     from softtripod.hardware.servo_driver import ServoDriver
 
     proc = subprocess.Popen(CLI + ["emulate", "--protocol", protocol, "--serial", serial,
-                                   "--command-port", "0", "--data-port", "0", "--duration", "30"],
+                                   "--command-port", "0", "--data-port", "0", "--unicast",
+                                   "--duration", "30"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         info = json.loads(_first_line(proc))
@@ -57,7 +58,7 @@ def test_emulate_prints_endpoints_then_serves_both_protocols(protocol, serial):
                 frame = client.read_frame(2.0)
             assert frame.P_mm[1] > 33.2           # the commanded angles (arm tips up) raised P
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=10) == 0
+        assert proc.wait(timeout=10) == 143       # SIGTERM's exit status, as the README says
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -79,13 +79,13 @@ def _run_kit_against(tmp_path, command_port, data_port):
     with _emulate("--command-port", str(command_port), "--data-port", str(data_port)) as (emu, line):
         info = json.loads(line)
         assert info["natnet"] == {"address": "127.0.0.1", "command_port": command_port,
-                                  "data_port": data_port}
+                                  "data_port": data_port, "multicast_group": "239.255.42.99"}
         robot = _robot(tmp_path, info["serial"], line, "--duration", "2.5",
                        "--summary", str(tmp_path / "summary.json"))
         assert robot.returncode == 0, robot.stderr
         assert emu.poll() is None                 # the emulator outlives its client
         emu.terminate()
-        assert emu.wait(timeout=10) == 0
+        assert emu.wait(timeout=10) == 143           # SIGTERM, as the README says
     summary = json.loads(robot.stdout.strip().splitlines()[-1])
     assert summary == json.loads((tmp_path / "summary.json").read_text())
     assert summary["stop_reason"] == "duration" and summary["safe_pose_sent"]
@@ -158,7 +158,8 @@ def test_emulate_then_robot_on_motives_default_ports(tmp_path):
 def test_a_third_party_natnet_client_reads_the_emulator_on_fixed_ports():
     natnet = pytest.importorskip("natnet")
     command_port, data_port = _free_udp_ports(2)
-    with _emulate("--command-port", str(command_port), "--data-port", str(data_port)) as (emu, _):
+    with _emulate("--command-port", str(command_port), "--data-port", str(data_port),
+                  "--unicast") as (emu, _):
         client = natnet.NatNetClient(server_ip_address="127.0.0.1", local_ip_address="127.0.0.1",
                                      command_port=command_port, data_port=data_port,
                                      use_multicast=False)
@@ -203,8 +204,10 @@ def test_a_port_in_use_is_one_line_naming_the_flag(role):
             busy.listen(1)
         port = busy.getsockname()[1]
         args = {"--command-port": "0", "--data-port": "0", "--serial": "pty", flag: str(port)}
+        # by unicast the emulator sends from the data port; by multicast it leaves it to clients
         proc = subprocess.run(CLI + ["emulate", *[x for kv in args.items() for x in kv],
-                                     "--duration", "1"], capture_output=True, text=True, timeout=60)
+                                     "--unicast", "--duration", "1"],
+                              capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr

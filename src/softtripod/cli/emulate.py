@@ -2,12 +2,16 @@
 
 The first line printed on stdout is one JSON object saying where to connect::
 
-    {"serial": ENDPOINT, "natnet": {"address": ..., "command_port": ..., "data_port": ...}}
+    {"serial": ENDPOINT, "natnet": {"address": ..., "command_port": ..., "data_port": ...,
+                                    "multicast_group": "239.255.42.99"}}
 
-(ENDPOINT: a pty path or a ``socket://`` URL). The servo board speaks the kit's or the MegaPi's
+(ENDPOINT: a pty path or a ``socket://`` URL; no ``multicast_group`` with ``--unicast``). Frames
+are streamed by multicast as Motive's default is, from an ephemeral port, so that a client on the
+same host (ours or a third party's) binds the data port itself; ``--unicast`` sends them to each
+connected client instead. The servo board speaks the kit's or the MegaPi's
 protocol and feeds the commanded angles into the plant; the NatNet server streams the plant's three
 markers as marker set ``tripod`` and rigid body 1 (metres, Motive's y-up frame). It runs until
-SIGINT/SIGTERM (exit 0) or ``--duration``; a port in use is one line on stderr naming the port and
+SIGINT (exit 130), SIGTERM (exit 143) or ``--duration`` (exit 0); a port in use is one line on stderr naming the port and
 the flag that moves it, exit code 2. ``softtripod robot CONFIG.toml`` with the endpoint and
 ports in its ``[servo]`` and ``[mocap]`` tables then runs end to end on one machine.
 """
@@ -24,6 +28,9 @@ import time
 from .. import scenarios
 
 __all__ = ["add_parser", "run"]
+
+#: Motive's default multicast group.
+MOTIVE_MULTICAST_GROUP = "239.255.42.99"
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -50,9 +57,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="NatNet command port (default 1510; 0 = free port)")
     parser.add_argument("--data-port", type=int, default=1511,
                         help="NatNet data port (default 1511; 0 = free port)")
-    parser.add_argument("--multicast", metavar="GROUP", default=None,
-                        help="stream frames to this multicast group (Motive: 239.255.42.99) "
-                             "instead of unicast")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--multicast", metavar="GROUP", default=MOTIVE_MULTICAST_GROUP,
+                      help="multicast group frames are streamed to, as Motive's default "
+                           f"(default {MOTIVE_MULTICAST_GROUP}); the data port stays free for "
+                           "clients on this host")
+    mode.add_argument("--unicast", action="store_true",
+                      help="stream frames by unicast to each client that connects, from the "
+                           "data port, instead of multicast")
     parser.add_argument("--rate-hz", type=float, default=120.0, help="capture frame rate, Hz (120)")
     parser.add_argument("--latency-s", type=float, default=0.0,
                         help="capture latency the server simulates, s (0)")
@@ -105,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
     Returns
     -------
     int
-        0 after SIGINT/SIGTERM or ``--duration``; 2 when a port is in use (one line on stderr
+        0 after ``--duration``, 130 after SIGINT, 143 after SIGTERM (the servers stopped cleanly
+        either way); 2 when a port is in use (one line on stderr
         naming the port and the flag that changes it).
     """
     from ..errors import ConfigError, PortInUseError
@@ -124,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
     emulated = EmulatedRobot(plant, servo=servo, serial_endpoint=endpoint,
                              natnet_address=args.address, command_port=args.command_port,
                              data_port=args.data_port, rate_hz=args.rate_hz, version=version,
-                             latency_s=args.latency_s, dt_s=dt, multicast_group=args.multicast)
+                             latency_s=args.latency_s, dt_s=dt,
+                             multicast_group=None if args.unicast else args.multicast)
     try:
         emulated.start()
     except PortInUseError as exc:
@@ -132,17 +146,28 @@ def run(args: argparse.Namespace) -> int:
               "(0 = any free port)", file=sys.stderr)
         return 2
     except OSError as exc:
+        hint = "" if args.unicast else " (or stream by --unicast, if this host refuses multicast)"
         raise ConfigError(f"cannot open the emulator's endpoints on {args.address} ({exc}); "
-                          "check --address") from exc
+                          f"check --address{hint}") from exc
     stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    received = []
+
+    def _on_signal(signum, _frame):
+        received.append(signum)
+        stop.set()
+
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         _serve(emulated, stop, args.duration)
     finally:
         emulated.stop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    if received:
+        # The shell's convention, as every other command: 130 after Ctrl-C, 143 after SIGTERM.
+        print("softtripod emulate: " + ("interrupted" if received[0] == signal.SIGINT
+                                        else "terminated"), file=sys.stderr, flush=True)
+        return 128 + int(received[0])
     return 0
 
 

@@ -67,8 +67,8 @@ def _with_overrides(config, args):
         mocap = dict(config.mocap)
         mocap.update(server_address=info["address"], local_address=info["address"],
                      command_port=info["command_port"], data_port=info["data_port"])
-        if info.get("multicast_group"):
-            mocap["multicast_group"] = info["multicast_group"]
+        # The object describes the server entirely: without a group it streams by unicast.
+        mocap["multicast_group"] = info.get("multicast_group") or None
         changes["mocap"] = mocap
     return dataclasses.replace(config, **changes) if changes else config
 

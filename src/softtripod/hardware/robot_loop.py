@@ -374,7 +374,8 @@ class RobotLoop:
             self._status(f"servo board silent: {driver.unanswered} commands without a reply "
                          f"(limit {driver.config.max_unanswered}); stopping", final=True)
             return "board_silent"
-        if driver.unanswered >= UNANSWERED_WARNING and not st.warned_unanswered:
+        if driver.config.protocol == "megapi" and driver.unanswered >= UNANSWERED_WARNING \
+                and not st.warned_unanswered:
             st.warned_unanswered = True
             self._status(f"servo board: {driver.unanswered} commands without a reply; the loop "
                          f"stops at {driver.config.max_unanswered}", final=True)
@@ -458,7 +459,8 @@ class RobotLoop:
         st.cycle += 1
         self.summary.cycles = st.cycle
         self.summary.final_error_mm = error
-        if self.config.status_interval_s > 0 and now >= st.next_status:
+        # The first status line waits for the first period: a rate needs two cycles.
+        if self.config.status_interval_s > 0 and st.periods and now >= st.next_status:
             st.next_status = now + self.config.status_interval_s
             fig = timing_figures(st.periods[-500:], st.computes[-500:])
             self._status(f"t {t:7.2f} s | rate {fig['rate_hz']:6.1f} Hz | jitter p50 "

@@ -418,7 +418,8 @@ class ServoDriver:
             self._last_board = np.asarray(board, dtype=float).copy()
             self._last_send = time.monotonic()
             self.commands_sent += 1
-            self.unanswered += 1
+            if self.config.protocol == "megapi":
+                self.unanswered += 1  # the kit's board never replies: nothing to count there
             self._drain_replies()
 
     def _failed(self, exc: SofttripodError) -> SofttripodError:

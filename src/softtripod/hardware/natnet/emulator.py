@@ -5,8 +5,10 @@ model definitions, NAT_KEEPALIVE, NAT_REQUEST_FRAMEOFDATA, NAT_DISCONNECT, and t
 request), one streams frames at ``rate_hz`` on an absolute schedule (no drift; late ticks are
 skipped, not bunched). Unicast: frames go to every client that sent NAT_CONNECT or NAT_KEEPALIVE
 in the last ``client_timeout_s`` s, at the address it sent from (as Motive does, which is why the
-NatNet SDK samples read frames on their command socket in unicast). Multicast: frames go to
-``(multicast_group, data_port)``.
+NatNet SDK samples read frames on their command socket in unicast) from the data port.
+Multicast (Motive's default): frames go to ``(multicast_group, data_port)`` from an ephemeral
+port, so that the data port stays free for the receivers on the same host (a third-party client
+binds it, with or without SO_REUSEADDR).
 
 Each frame carries the three markers as marker set ``marker_set`` (and Motive's "all" set), a rigid
 body ``rigid_body_id`` at their centroid (orientation fitted to the markers' first pose, as Motive
@@ -65,6 +67,14 @@ def _bind(sock: socket.socket, address: str, port: int, role: str) -> None:
         raise
 
 
+def _free_udp_port(address: str) -> int:
+    """A UDP port free on ``address`` now (bound, then released): the multicast destination
+    port chosen for ``data_port = 0``, which the emulator itself must not hold."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind((address, 0))
+        return probe.getsockname()[1]
+
+
 def quaternion_from_matrix(rotation) -> np.ndarray:
     """Unit quaternion (qx, qy, qz, qw) of a rotation matrix (Shepperd's method), qw >= 0.
 
@@ -116,7 +126,9 @@ class NatNetServerEmulator:
     command_port : int
         Command port (Motive: 1510); 0 picks a free port, readable after :meth:`start`.
     data_port : int
-        Data port (Motive: 1511); 0 picks a free port.
+        Data port (Motive: 1511); 0 picks a free port. Unicast: the port frames are sent from
+        (bound). Multicast: the port frames are sent to (never bound here: receivers on this
+        host bind it).
     version : tuple of int
         NatNet version of the stream, one of :data:`protocol.SUPPORTED_VERSIONS`.
     multicast_group : str or None
@@ -280,12 +292,16 @@ class NatNetServerEmulator:
         data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
         try:
             _bind(cmd, self.address, self.command_port, "command")
-            if self.multicast_group is not None:
-                # Multicast receivers on this host bind the data port too; unicast needs no
-                # sharing, and sharing would let a second server start on a port that is taken.
-                data.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            _bind(data, self.address, self.data_port, "data")
-            if self.multicast_group is not None:
+            if self.multicast_group is None:
+                # Unicast: frames leave from the data port, which clients check (as Motive's do).
+                _bind(data, self.address, self.data_port, "data")
+                data_port = data.getsockname()[1]
+            else:
+                # Multicast: the data port is where the receivers on this host listen (a
+                # co-located client binds it, SO_REUSEADDR or not), so the sender must not hold
+                # it: frames leave from an ephemeral port to (group, data_port).
+                _bind(data, self.address, 0, "data")
+                data_port = self.data_port or _free_udp_port(self.address)
                 data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF,
                                 socket.inet_aton(self.address))
                 data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
@@ -296,7 +312,7 @@ class NatNetServerEmulator:
             raise
         self._command_sock, self._data_sock = cmd, data
         self.command_port = cmd.getsockname()[1]
-        self.data_port = data.getsockname()[1]
+        self.data_port = data_port
         self._stop.clear()
         self._paused.clear()
         self._t0 = time.monotonic()
