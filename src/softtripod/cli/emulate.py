@@ -26,6 +26,7 @@ import threading
 import time
 
 from .. import scenarios
+from ._live import add_live_arguments, check_live_arguments, start_live_view
 
 __all__ = ["add_parser", "run"]
 
@@ -73,6 +74,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="nominal plant exactly the synthetic model (default: mismatched)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds (default: until SIGINT/SIGTERM)")
+    add_live_arguments(parser, "the plant's true P, the servo angles it holds and the board "
+                               "bytes it received")
     parser.set_defaults(func=run)
     return parser
 
@@ -92,7 +95,8 @@ def _serial_endpoint(text: str):
 
 
 #: The command-line flag that moves each endpoint an emulator binds (PortInUseError.role).
-_PORT_FLAGS = {"command": "--command-port", "data": "--data-port", "serial": "--serial"}
+_PORT_FLAGS = {"command": "--command-port", "data": "--data-port", "serial": "--serial",
+               "live": "--live-port"}
 
 
 def _servo_table(path: str, protocol: str):
@@ -126,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
     from ..hardware.emulated_robot import EmulatedRobot, build_emulated_plant
 
     endpoint = _serial_endpoint(args.serial)
+    check_live_arguments(args)
     try:
         version = tuple(int(v) for v in args.natnet_version.split("."))
     except ValueError as exc:
@@ -149,7 +154,25 @@ def run(args: argparse.Namespace) -> int:
         hint = "" if args.unicast else " (or stream by --unicast, if this host refuses multicast)"
         raise ConfigError(f"cannot open the emulator's endpoints on {args.address} ({exc}); "
                           f"check --address{hint}") from exc
+    feed = server = sampler = None
     stop = threading.Event()
+    if args.live:
+        from ..hardware.live_feed import LiveFeed
+
+        feed = LiveFeed()
+        try:
+            server = start_live_view(args, feed, "softtripod emulate")
+        except PortInUseError as exc:
+            emulated.stop()
+            print(f"softtripod emulate: error: {exc}; choose another with --live-port "
+                  "(0 = any free port)", file=sys.stderr)
+            return 2
+        except BaseException:
+            emulated.stop()
+            raise
+        sampler = threading.Thread(target=_sample, args=(emulated, feed, stop, args.rate_hz),
+                                   name="live-sampler", daemon=True)
+        sampler.start()
     received = []
 
     def _on_signal(signum, _frame):
@@ -158,8 +181,13 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        _serve(emulated, stop, args.duration)
+        _serve(emulated, stop, args.duration, live_url=server.url if server else None)
     finally:
+        stop.set()
+        if sampler is not None:
+            sampler.join(timeout=2.0)
+        if server is not None:
+            server.stop()
         emulated.stop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -171,9 +199,31 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _serve(emulated, stop: threading.Event, duration_s: float | None) -> None:
+def _sample(emulated, feed, stop: threading.Event, rate_hz: float) -> None:
+    """Feed the live view the plant's true P, the angles its servos hold and the board degrees
+    received, at the capture rate (Hz, at most 200) until ``stop``."""
+    import numpy as np
+
+    period = 1.0 / min(float(rate_hz), 200.0)
+    start = last = time.monotonic()
+    k = 0
+    while not stop.wait(max(0.0, start + k * period - time.monotonic())):
+        k += 1
+        now = time.monotonic()
+        board = emulated.board.last_deg
+        feed.publish(now - start, emulated.robot.position, None, emulated.robot.applied_rad,
+                     None if board is None else np.asarray(board, dtype=float), None,
+                     now - last if k > 1 else float("nan"), float("nan"))
+        last = now
+
+
+def _serve(emulated, stop: threading.Event, duration_s: float | None,
+           live_url: str | None = None) -> None:
     """Print the endpoints, then a status line every 5 s until ``stop`` or ``duration_s`` (s)."""
-    print(json.dumps(emulated.endpoints()), flush=True)
+    endpoints = emulated.endpoints()
+    if live_url is not None:
+        endpoints["live"] = live_url
+    print(json.dumps(endpoints), flush=True)
     start = time.monotonic()
     next_report = start + 5.0
     reported = False

@@ -7,7 +7,8 @@ whether that pose was actually written. Nothing is written (log or summary) befo
 the motion capture and the output paths have been checked. Exit code 0 for a run stopped by
 ``--duration`` or a signal with the safe pose sent, 1 otherwise. The file's
 tables are described in :mod:`softtripod.hardware.config`; ``--serial`` and the NatNet options
-override its endpoints (handy with the JSON line of ``softtripod emulate``).
+override its endpoints (handy with the JSON line of ``softtripod emulate``). ``--live`` serves a
+page on loopback (``--live-port``, default 8765) that plots the run as it goes.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import json
 import sys
 
 from .. import scenarios
+from ._live import add_live_arguments, check_live_arguments, start_live_view
 
 __all__ = ["add_parser", "run"]
 
@@ -46,6 +48,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--calibrate", action="store_true",
                         help="instead of running the controller, visit the [calibration] poses, fit "
                              "the capture -> robot transform and print it as [mocap.transform]")
+    add_live_arguments(parser, "P and P_r per axis, the servo angles (degrees and board bytes), "
+                               "d-hat and the loop's period and compute time")
     parser.set_defaults(func=run)
     return parser
 
@@ -105,13 +109,30 @@ def run(args: argparse.Namespace) -> int:
     config = _with_overrides(load_robot_config(args.config), args)
     if args.summary:
         check_log_path(args.summary)
+    check_live_arguments(args)
     if args.calibrate:
         from ..hardware.calibration import calibrate_robot, transform_toml
 
         print(transform_toml(calibrate_robot(config)), end="", flush=True)
         return 0
-    summary = run_robot(config, status_stream=None if args.quiet else sys.stderr,
-                        log_path=args.log, duration_s=args.duration)
+    feed = server = None
+    if args.live and not args.calibrate:
+        from ..hardware.live_feed import LiveFeed
+
+        from ..errors import ConfigError, PortInUseError
+
+        feed = LiveFeed()
+        try:
+            server = start_live_view(args, feed, f"softtripod robot {args.config}")
+        except PortInUseError as exc:
+            raise ConfigError(f"{exc}; choose another with --live-port (0 = any free "
+                              "port)") from exc
+    try:
+        summary = run_robot(config, status_stream=None if args.quiet else sys.stderr,
+                            log_path=args.log, duration_s=args.duration, live_feed=feed)
+    finally:
+        if server is not None:
+            server.stop()
     report = _json_safe(dataclasses.asdict(summary))
     print(json.dumps(report), flush=True)
     if args.summary:

@@ -201,6 +201,16 @@ class LimitedController(Controller):
         return {name: (s[field] if row is None else s[field][row]).copy()
                 for name, (field, row) in self._diagnostics.items()}
 
+    def diagnostic(self, name: str) -> np.ndarray | None:
+        """One signal of :meth:`diagnostics` (a copy; None before reset or if there is none),
+        without building the others: cheap enough for every cycle of the real-time loop."""
+        where = self._diagnostics.get(name)
+        if self._state is None or where is None:
+            return None
+        field, row = where
+        s = self._state[0]
+        return (s[field] if row is None else s[field][row]).copy()
+
 
 def homogeneous_records(differentiator):
     """(parameters, state) of a homogeneous-family differentiator, None for any other."""

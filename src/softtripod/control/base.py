@@ -48,3 +48,7 @@ class Controller(abc.ABC):
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Internal signals of the last step for logging (e.g. ``P_hat``, ``P_dot_hat``, ``d_hat``)."""
         return {}
+
+    def diagnostic(self, name: str) -> np.ndarray | None:
+        """One signal of :meth:`diagnostics` (a copy), or None if this controller has none."""
+        return self.diagnostics().get(name)

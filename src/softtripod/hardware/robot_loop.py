@@ -175,6 +175,9 @@ class RobotLoop:
         Estimates the applied angles at capture times.
     status_stream : file-like or None
         Where the live status line goes (None: nowhere).
+    live_feed : LiveFeed or None
+        Gets one row per control cycle for the live view
+        (:mod:`softtripod.hardware.live_feed`: written without a lock, never waits for readers).
 
     Attributes
     ----------
@@ -184,7 +187,8 @@ class RobotLoop:
     """
 
     def __init__(self, controller, driver: ServoDriver, source, reference: Callable, config,
-                 replica: ServoReplica, status_stream: IO[str] | None = None):
+                 replica: ServoReplica, status_stream: IO[str] | None = None,
+                 live_feed=None):
         self.stop_cause = "stop_event"
         self.controller = controller
         self.driver = driver
@@ -193,6 +197,7 @@ class RobotLoop:
         self.config = config
         self.replica = replica
         self.status_stream = status_stream
+        self.live_feed = live_feed
         self.summary = None
 
     # ----------------------------------------------------------------- helpers
@@ -305,6 +310,12 @@ class RobotLoop:
         summary, driver = self.summary, self.driver
         summary.driver_stalls = driver.watchdog_trips
         summary.timing = timing_figures(st.periods if st else [], st.computes if st else [])
+        if self.live_feed is not None:
+            # what publishing to the live view took per cycle, on top of the compute time
+            pub = np.asarray(st.publishes if st else [], dtype=float)
+            summary.timing.update(
+                publish_p50_us=float(np.percentile(pub, 50)) * 1e6 if pub.size else math.nan,
+                publish_p99_us=float(np.percentile(pub, 99)) * 1e6 if pub.size else math.nan)
         summary.safe_pose_sent = bool(driver.safe_pose_sent)
         summary.last_board_deg = driver.last_written_deg
         summary.driver_write_failures = driver.write_failures
@@ -456,6 +467,12 @@ class RobotLoop:
             st.log.write(st.cycle, "control", t, frame.frame_number, P=P, ref=ref[0], u_cmd=u_cmd,
                          u_sent=u_sent, u_applied=u_applied, error_mm=error,
                          compute_us=compute * 1e6, period_ms=period * 1e3)
+        feed = self.live_feed
+        if feed is not None:
+            p0 = time.perf_counter_ns()
+            feed.publish(t, P, ref[0], u_sent, self.driver.last_board_deg,
+                         self.controller.diagnostic("d_hat"), period, compute)
+            st.publishes.append((time.perf_counter_ns() - p0) * 1e-9)
         st.cycle += 1
         self.summary.cycles = st.cycle
         self.summary.final_error_mm = error
@@ -489,6 +506,7 @@ class _LoopState:
     cycle: int = 0
     periods: list = dataclasses.field(default_factory=list)
     computes: list = dataclasses.field(default_factory=list)
+    publishes: list = dataclasses.field(default_factory=list)   # live-view publish times, s
 
 
 def check_link_budget(servo, rate_hz: float) -> float:
@@ -538,7 +556,8 @@ def _load_model(spec: str):
 
 def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
               status_stream: IO[str] | None = sys.stderr, handle_signals: bool = True,
-              log_path: str | None = None, duration_s: float | None = None) -> LoopSummary:
+              log_path: str | None = None, duration_s: float | None = None,
+              live_feed=None) -> LoopSummary:
     """Run the configured controller on the configured robot (or emulator) until stopped.
 
     Parameters
@@ -556,6 +575,8 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
         Overrides ``loop.log_path``.
     duration_s : float or None
         Overrides ``loop.duration_s``, s.
+    live_feed : LiveFeed or None
+        Receives one row per control cycle (the live view reads it; publishing never blocks).
 
     Returns
     -------
@@ -597,7 +618,7 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
     client = NatNetClient(mocap_cfg)
     loop = RobotLoop(controller, ServoDriver(config.servo), client,
                      config.reference.build, loop_cfg, replica,
-                     status_stream=status_stream)
+                     status_stream=status_stream, live_feed=live_feed)
 
     def _on_signal(signum, _frame):
         loop.stop_cause = "signal"
