@@ -7,12 +7,18 @@ rate, in the same run and against the same emulator:
 * the bare stream: a NatNet client that only reads frames (no control, no servo writes); its
   inter-frame jitter is what the capture stream itself delivers on this machine;
 * the loop: ``run_robot`` with the paper's compensating controller (kit protocol over a pty,
-  nominal plant), paced by the same capture stream.
+  nominal plant), paced by the same capture stream;
+* the loop with the live view (``softtripod robot --live``): the same run publishing every cycle
+  to a :class:`~softtripod.hardware.live_feed.LiveFeed` served by a
+  :class:`~softtripod.viz.live_server.LiveServer`, with one viewer connected in its own process
+  (as a browser is) reading the 25 Hz pushes.
 
 Printed: period p50, jitter p50/p99/max (jitter = |period - median period|), controller compute
 time p50/p99 per cycle, the ratio of the loop's jitter p99 to the bare stream's (the comparison:
-what the loop adds on top of its input), and compute p99 as a share of the period. Run as
-``python benchmarks/bench_robot_loop.py [--duration S]``.
+what the loop adds on top of its input), compute p99 as a share of the period, and what the live
+view adds: its publish time per cycle and the p99 of compute + publish against the p99 compute of
+the run without it. Run as ``python benchmarks/bench_robot_loop.py [--duration S]`` (the live
+rows need the ``live`` extra). The emulator streams by unicast here, as in the earlier figures.
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ def start_emulator(rate_hz: float):
     """``softtripod emulate`` in a subprocess; returns (process, endpoints)."""
     proc = subprocess.Popen([sys.executable, "-m", "softtripod.cli.main", "emulate", "--protocol",
                              "kit", "--rate-hz", str(rate_hz), "--command-port", "0",
-                             "--data-port", "0"], stdout=subprocess.PIPE, text=True)
+                             "--data-port", "0", "--unicast"], stdout=subprocess.PIPE, text=True)
     return proc, json.loads(proc.stdout.readline())
 
 
@@ -60,7 +66,23 @@ def bare_stream(endpoints: dict, duration_s: float) -> dict:
     return timing_figures(np.diff(times), [])
 
 
-def loop_run(endpoints: dict, duration_s: float, rate_hz: float, log: Path) -> dict:
+_VIEWER = '''
+import sys, time
+from websockets.sync.client import connect
+with connect(sys.argv[1], max_size=2 ** 24) as ws:
+    ws.recv()
+    print("ready", flush=True)
+    n = 0
+    end = time.monotonic() + float(sys.argv[2])
+    while time.monotonic() < end:
+        ws.recv(timeout=5)
+        n += 1
+    print(n, flush=True)
+'''
+
+
+def loop_run(endpoints: dict, duration_s: float, rate_hz: float, log: Path,
+             live: bool = False) -> dict:
     nat = endpoints["natnet"]
     tables = {"servo": {"protocol": "kit", "endpoint": endpoints["serial"]},
               "mocap": {"server_address": nat["address"], "local_address": nat["address"],
@@ -71,8 +93,24 @@ def loop_run(endpoints: dict, duration_s: float, rate_hz: float, log: Path) -> d
                  "status_interval_s": 0.0},
         "reference": {"kind": "step", "relative": True,                       # 3 mm down at 0.5 s
                       "steps": [{"time_s": 0.5, "point_mm": [0.0, -3.0, 0.0]}]}})
-    summary = run_robot(cfg, status_stream=None, handle_signals=False)
-    return {**summary.timing, "cycles": summary.cycles, "final_error_mm": summary.final_error_mm}
+    if not live:
+        summary = run_robot(cfg, status_stream=None, handle_signals=False)
+        return {**summary.timing, "cycles": summary.cycles,
+                "final_error_mm": summary.final_error_mm}
+    from softtripod.hardware.live_feed import LiveFeed
+    from softtripod.viz.live_server import LiveServer
+
+    feed = LiveFeed()
+    with LiveServer(feed, port=0) as server:
+        viewer = subprocess.Popen([sys.executable, "-c", _VIEWER,
+                                   server.url.replace("http", "ws") + "stream",
+                                   str(duration_s + 1.0)], stdout=subprocess.PIPE, text=True)
+        assert viewer.stdout.readline().strip() == "ready"
+        summary = run_robot(cfg, status_stream=None, handle_signals=False, live_feed=feed)
+        updates = int(viewer.stdout.readline() or 0)
+        viewer.wait(timeout=10)
+    return {**summary.timing, "cycles": summary.cycles, "final_error_mm": summary.final_error_mm,
+            "viewer_updates_per_s": updates / (duration_s + 1.0)}
 
 
 def main() -> None:
@@ -89,12 +127,14 @@ def main() -> None:
             try:
                 bare = bare_stream(endpoints, args.duration)
                 loop = loop_run(endpoints, args.duration, rate, Path(tmp) / f"log{rate:g}.csv")
+                live = loop_run(endpoints, args.duration, rate, Path(tmp) / f"live{rate:g}.csv",
+                                live=True)
             finally:
                 proc.send_signal(signal.SIGTERM)
                 proc.wait(timeout=10)
-            for name, fig in (("bare stream", bare), ("loop", loop)):
+            for name, fig in (("bare stream", bare), ("loop", loop), ("loop + live", live)):
                 comp = (f"{fig['compute_p50_us']:7.1f}us {fig['compute_p99_us']:7.1f}us"
-                        if name == "loop" else f"{'-':>9} {'-':>9}")
+                        if name != "bare stream" else f"{'-':>9} {'-':>9}")
                 print(f"{rate:5.0f}Hz {name:<12} {fig['period_p50_ms']:9.3f}ms "
                       f"{fig['jitter_p50_ms']:6.3f}ms {fig['jitter_p99_ms']:6.3f}ms "
                       f"{fig['jitter_max_ms']:6.3f}ms {comp}")
@@ -104,6 +144,14 @@ def main() -> None:
                   f"jitter p99 ratio loop/bare stream = {ratio:.2f}; "
                   f"compute p99 = {100 * share:.1f}% of the period; "
                   f"final |e| {loop['final_error_mm']:.2f} mm")
+            added = live["compute_and_publish_p99_us"] - loop["compute_p99_us"]
+            print(f"{rate:5.0f}Hz live view: publish p50 {live['publish_p50_us']:.1f} us, p99 "
+                  f"{live['publish_p99_us']:.1f} us; compute + publish p99 "
+                  f"{live['compute_and_publish_p99_us']:.1f} us vs compute p99 without live "
+                  f"{loop['compute_p99_us']:.1f} us: {added:+.1f} us; jitter p99 "
+                  f"{live['jitter_p99_ms']:.3f} ms with live vs {loop['jitter_p99_ms']:.3f} ms "
+                  f"without (ratio {live['jitter_p99_ms'] / loop['jitter_p99_ms']:.2f}); viewer "
+                  f"got {live['viewer_updates_per_s']:.1f} updates/s")
 
 
 if __name__ == "__main__":

@@ -1,18 +1,20 @@
 """A lock-free feed of the robot loop's signals for the live view: one writer, any readers.
 
-The control loop must never wait for a viewer. :class:`LiveFeed` is a fixed ring of rows
-(a preallocated float array): :meth:`LiveFeed.publish` writes one row in place and then advances
-the count of rows written; it takes no lock, allocates nothing and never blocks, so a slow or
+The control loop must never wait for a viewer. :class:`LiveFeed` is a fixed ring of slots:
+:meth:`LiveFeed.publish` stores one tuple of the cycle's values (references to arrays the loop
+has just made and will not modify) in the next slot and then advances the count of rows
+written. It takes no lock, copies nothing and never blocks (about a microsecond), so a slow or
 absent reader costs the loop nothing and simply misses the rows that were overwritten meanwhile
 (drop, don't wait). Readers (the live server's thread) call :meth:`LiveFeed.read` with the count
-they reached; they copy what is new and then discard any row the writer may have overwritten
-while they copied, so a reader never sees a torn row.
+they reached; they take what is new, discard any slot the writer may have reused while they read
+(a slot holds one whole tuple, replaced in one step, so no row is ever torn), and convert the
+rows to numbers and units there, off the control thread.
 
-One row per control cycle, in the units of the columns' names (:data:`COLUMNS`): time t (s
-from the first frame), P and P_r (mm), the servo angles u (degrees from the kit's rest pose, the
-package's convention in degrees) and the whole board degrees sent (the bytes on the wire), the
-uncertainty estimate d_hat (mm/s^2, NaN for controllers without one), the loop's period (ms,
-NaN at the first cycle) and the controller's compute time (us).
+Rows, in the units of the columns' names (:data:`COLUMNS`): time t (s from the first frame), P
+and P_r (mm), the servo angles u (degrees from the kit's rest pose, the package's convention in
+degrees) and the whole board degrees sent (the bytes on the wire), the uncertainty estimate d_hat
+(mm/s^2, NaN for controllers without one), the loop's period (ms, NaN at the first cycle) and the
+controller's compute time (us).
 """
 
 from __future__ import annotations
@@ -53,19 +55,22 @@ class LiveFeed:
                              f"got {capacity!r}")
         self.capacity = capacity
         self.columns = COLUMNS
-        self._rows = np.full((capacity, len(COLUMNS)), np.nan)
+        self._slots: list = [None] * capacity
         self.written = 0
 
     def publish(self, t_s: float, P_mm, P_r_mm, u_rad, board_deg, d_hat, period_s: float,
                 compute_s: float) -> None:
-        """Write one row (never blocks, never raises on values: NaN is a valid "unknown").
+        """Store one row (never blocks, copies nothing; a None or NaN value is "unknown").
+
+        The arrays are kept by reference until the ring comes round: pass arrays that are not
+        modified afterwards (the loop's are made afresh every cycle).
 
         Parameters
         ----------
         t_s : float
             Time of the cycle, s.
         P_mm, P_r_mm : array_like, shape (3,) or None
-            Measured and reference P, mm (None: unknown, NaN).
+            Measured and reference P, mm.
         u_rad : array_like, shape (3,) or None
             Servo angles sent, rad from the kit's rest pose (shown in degrees).
         board_deg : array_like, shape (3,) or None
@@ -75,23 +80,13 @@ class LiveFeed:
         period_s, compute_s : float
             Loop period and controller compute time of the cycle, s.
         """
-        row = self._rows[self.written % self.capacity]
-        row[_T] = t_s
-        row[_P:_P + 3] = np.nan if P_mm is None else P_mm
-        row[_PR:_PR + 3] = np.nan if P_r_mm is None else P_r_mm
-        if u_rad is None:
-            row[_U:_U + 3] = np.nan
-        else:
-            np.multiply(u_rad, _RAD_TO_DEG, out=row[_U:_U + 3])
-        row[_BOARD:_BOARD + 3] = np.nan if board_deg is None else board_deg
-        row[_D:_D + 3] = np.nan if d_hat is None else d_hat
-        row[_PERIOD] = period_s * 1e3
-        row[_COMPUTE] = compute_s * 1e6
-        # Advance only once the row is complete: a reader never takes a row being written.
+        self._slots[self.written % self.capacity] = (t_s, P_mm, P_r_mm, u_rad, board_deg, d_hat,
+                                                     period_s, compute_s)
+        # Advance only once the slot holds the row: a reader never takes a slot being filled.
         self.written += 1
 
     def read(self, since: int, limit: int | None = None) -> tuple[int, np.ndarray]:
-        """The rows published after the first ``since`` ones, oldest first.
+        """The rows published after the first ``since`` ones, oldest first, as numbers.
 
         Parameters
         ----------
@@ -103,8 +98,8 @@ class LiveFeed:
         Returns
         -------
         (int, ndarray of shape (k, len(COLUMNS)))
-            The count to pass next time, and a copy of the new rows (rows overwritten before the
-            reader came are skipped, not waited for).
+            The count to pass next time, and the new rows in the columns' units (rows
+            overwritten before the reader came are skipped, not waited for).
         """
         end = self.written
         start = max(int(since), end - self.capacity + 1)
@@ -112,10 +107,24 @@ class LiveFeed:
             start = max(start, end - int(limit))
         if start >= end:
             return end, np.empty((0, len(COLUMNS)))
-        index = np.arange(start, end) % self.capacity
-        rows = self._rows[index]            # a copy (fancy indexing)
-        # Rows the writer reached while we copied may be torn: keep those it cannot have touched.
+        taken = [self._slots[k % self.capacity] for k in range(start, end)]
+        # Slots the writer reached while we took them may hold newer rows: drop those.
         safe_start = self.written - self.capacity + 1
         if safe_start > start:
-            rows = rows[safe_start - start:]
+            taken = taken[safe_start - start:]
+        rows = np.full((len(taken), len(COLUMNS)), np.nan)
+        for row, (t, P, P_r, u, board, d, period, compute) in zip(rows, taken):
+            row[_T] = t
+            if P is not None:
+                row[_P:_P + 3] = P
+            if P_r is not None:
+                row[_PR:_PR + 3] = P_r
+            if u is not None:
+                row[_U:_U + 3] = np.asarray(u, dtype=float) * _RAD_TO_DEG
+            if board is not None:
+                row[_BOARD:_BOARD + 3] = board
+            if d is not None:
+                row[_D:_D + 3] = d
+            row[_PERIOD] = period * 1e3
+            row[_COMPUTE] = compute * 1e6
         return end, rows

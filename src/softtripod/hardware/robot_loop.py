@@ -313,9 +313,12 @@ class RobotLoop:
         if self.live_feed is not None:
             # what publishing to the live view took per cycle, on top of the compute time
             pub = np.asarray(st.publishes if st else [], dtype=float)
+            work = pub + np.asarray(st.computes[:pub.size] if st else [], dtype=float)
             summary.timing.update(
                 publish_p50_us=float(np.percentile(pub, 50)) * 1e6 if pub.size else math.nan,
-                publish_p99_us=float(np.percentile(pub, 99)) * 1e6 if pub.size else math.nan)
+                publish_p99_us=float(np.percentile(pub, 99)) * 1e6 if pub.size else math.nan,
+                compute_and_publish_p99_us=float(np.percentile(work, 99)) * 1e6
+                if work.size else math.nan)
         summary.safe_pose_sent = bool(driver.safe_pose_sent)
         summary.last_board_deg = driver.last_written_deg
         summary.driver_write_failures = driver.write_failures
@@ -470,7 +473,7 @@ class RobotLoop:
         feed = self.live_feed
         if feed is not None:
             p0 = time.perf_counter_ns()
-            feed.publish(t, P, ref[0], u_sent, self.driver.last_board_deg,
+            feed.publish(t, P, ref[0], u_sent, self.driver.written_board,
                          self.controller.diagnostic("d_hat"), period, compute)
             st.publishes.append((time.perf_counter_ns() - p0) * 1e-9)
         st.cycle += 1

@@ -181,6 +181,13 @@ class ServoDriver:
         return self._last_board.astype(float)
 
     @property
+    def written_board(self) -> np.ndarray | None:
+        """Whole board degrees of the last frame written, (3,), without a copy (None before the
+        first): each write replaces the array and never changes it, so it may be kept, but must
+        not be modified. For the live view, which takes it every cycle."""
+        return self._last_board
+
+    @property
     def last_written_deg(self) -> list[float] | None:
         """Board degrees of the last frame written without error, open or closed (None: none)."""
         return None if self._last_board is None else self._last_board.astype(float).tolist()
