@@ -20,6 +20,7 @@ import pytest
 
 from softtripod import scenarios
 from softtripod.hardware.live_feed import COLUMNS, LiveFeed
+from softtripod.hardware.robot_log import read_robot_log
 
 pytestmark = [pytest.mark.network]
 
@@ -112,6 +113,10 @@ class _Browser:
             const periods = series.period_ms.filter(x => x !== null).sort((a, b) => a - b);
             return {updates: +document.getElementById('updates').textContent,
                     points: times.length, period_p50: periods[periods.length >> 1],
+                    recent: times.slice(-60).map((t, j, a) => {
+                        const k = times.length - a.length + j;
+                        return [t, series.P_y_mm[k], series.P_r_y_mm[k], series.u_1_deg[k],
+                                series.period_ms[k], series.compute_us[k]]; }),
                     rate: parseFloat(document.getElementById('rate').textContent),
                     connection: document.getElementById('connection').textContent,
                     plots: document.querySelectorAll('canvas').length, values: v}; })()""")
@@ -128,10 +133,15 @@ class _Browser:
 
 
 def _watch(browser, url, seconds):
-    """Load ``url``, then the page's state after 1.5 s and ``seconds`` later."""
+    """Load ``url``; the page's state once it shows a first row, and ``seconds`` later."""
     browser.call("Page.navigate", url=url)
-    time.sleep(1.5)
-    first = browser.page_state()
+    deadline = time.monotonic() + 30.0
+    while True:
+        time.sleep(0.5)
+        first = browser.page_state()
+        if first and first["values"].get("t_s") is not None:
+            break
+        assert time.monotonic() < deadline, f"{url}: no row shown in 30 s: {first}"
     time.sleep(seconds)
     return first, browser.page_state()
 
@@ -150,7 +160,7 @@ def test_live_pages_of_emulate_and_robot_update_in_headless_chromium(tmp_path):
         info = json.loads(line)
         assert info["live"] == f"http://127.0.0.1:{emulate_live}/"
         with _process(["robot", str(KIT), "--serial", info["serial"], "--natnet", line,
-                       "--log", str(tmp_path / "log.csv"), "--duration", "20", "--quiet",
+                       "--log", str(tmp_path / "log.csv"), "--duration", "14", "--quiet",
                        "--live", "--live-port", str(robot_live)], stream="stderr") as (robot, said):
             url = f"http://127.0.0.1:{robot_live}/"
             assert said == f"live view: {url}"             # said on stderr before the loop runs
@@ -160,7 +170,8 @@ def test_live_pages_of_emulate_and_robot_update_in_headless_chromium(tmp_path):
                 emu_first, emu_later = _watch(browser, info["live"], 2.0)
             finally:
                 browser.close()
-            assert robot.poll() is None, robot.stderr.read()
+            assert robot.poll() is None, robot.stderr.read()     # watched while it ran
+            assert robot.wait(timeout=60) == 0, robot.stderr.read()
     # the robot's page: eight plots, pushed at least 20 times a second, following the run
     assert first["connection"] == "open" and first["plots"] == 8
     assert later["updates"] - first["updates"] >= 20 * 2.0 * 0.9
@@ -172,8 +183,21 @@ def test_live_pages_of_emulate_and_robot_update_in_headless_chromium(tmp_path):
     assert 60.0 <= v1["board_1_deg"] <= 180.0
     assert v1["d_hat_y_mm_s2"] is not None                         # the proposed law's estimate
     assert v1["period_ms"] > 0.0 and v1["compute_us"] > 0.0
-    assert 8.0 < later["period_p50"] < 8.7                       # every cycle at 120 Hz plotted
-    assert later["points"] >= 0.8 * 120 * (v1["t_s"] - max(0.0, v1["t_s"] - 10.0))
+    # what the page plots is what the loop did: its last 60 points are rows of the run's log
+    log = read_robot_log(tmp_path / "log.csv")
+    control = log["event"] == "control"
+    t_log = log["t_s"][control]
+    recent = np.array([[np.nan if x is None else x for x in row] for row in later["recent"]])
+    assert len(recent) == 60
+    at = np.searchsorted(t_log, recent[:, 0] - 1e-4)
+    np.testing.assert_allclose(t_log[at], recent[:, 0], atol=1e-4)    # every cycle, none missed
+    np.testing.assert_allclose(log["P_y_mm"][control][at], recent[:, 1], atol=1e-4)
+    np.testing.assert_allclose(log["ref_y_mm"][control][at], recent[:, 2], atol=1e-4)
+    np.testing.assert_allclose(np.degrees(log["u_sent_1_rad"][control][at]), recent[:, 3],
+                               atol=1e-3)
+    np.testing.assert_allclose(log["period_ms"][control][at], recent[:, 4], atol=1e-3)
+    np.testing.assert_allclose(log["compute_us"][control][at], recent[:, 5], atol=1e-2)
+    assert np.all(np.diff(at) == 1)                                    # consecutive cycles
     # the emulator's page: the plant's P and the bytes it received; no reference, no d-hat there
     assert emu_later["updates"] - emu_first["updates"] >= 20 * 2.0 * 0.9
     e1 = emu_later["values"]
