@@ -113,22 +113,44 @@ def loop_run(endpoints: dict, duration_s: float, rate_hz: float, log: Path,
             "viewer_updates_per_s": updates / (duration_s + 1.0)}
 
 
+def _median(runs: list[dict]) -> dict:
+    """Each figure's median over repeated runs."""
+    return {key: float(np.median([r[key] for r in runs])) for key in runs[0]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=5.0, help="seconds per measurement (5)")
+    parser.add_argument("--rates", type=float, nargs="+", default=[120.0, 500.0],
+                        help="capture rates, Hz (120 500)")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="loop / loop + live pairs per rate, run alternately (1); the figures "
+                             "printed are the medians over the pairs, each pair also printed")
     args = parser.parse_args()
     print(f"robot loop timing, {args.duration:g} s per measurement (machine may be loaded)")
     header = (f"{'rate':>6} {'what':<12} {'period p50':>11} {'jit p50':>8} {'jit p99':>8} "
               f"{'jit max':>8} {'comp p50':>9} {'comp p99':>9}")
     print(header)
     with tempfile.TemporaryDirectory() as tmp:
-        for rate in (120.0, 500.0):
+        for rate in args.rates:
             proc, endpoints = start_emulator(rate)
             try:
                 bare = bare_stream(endpoints, args.duration)
-                loop = loop_run(endpoints, args.duration, rate, Path(tmp) / f"log{rate:g}.csv")
-                live = loop_run(endpoints, args.duration, rate, Path(tmp) / f"live{rate:g}.csv",
-                                live=True)
+                loops, lives = [], []
+                for k in range(args.repeat):
+                    # alternate, so that a change of the machine's load hits both alike
+                    loops.append(loop_run(endpoints, args.duration, rate,
+                                          Path(tmp) / f"log{rate:g}-{k}.csv"))
+                    lives.append(loop_run(endpoints, args.duration, rate,
+                                          Path(tmp) / f"live{rate:g}-{k}.csv", live=True))
+                    if args.repeat > 1:
+                        print(f"{rate:5.0f}Hz pair {k + 1}: jitter p99 "
+                              f"{loops[-1]['jitter_p99_ms']:.3f} ms without live, "
+                              f"{lives[-1]['jitter_p99_ms']:.3f} ms with; compute p99 "
+                              f"{loops[-1]['compute_p99_us']:.1f} us without, compute + publish "
+                              f"p99 {lives[-1]['compute_and_publish_p99_us']:.1f} us with",
+                              flush=True)
+                loop, live = _median(loops), _median(lives)
             finally:
                 proc.send_signal(signal.SIGTERM)
                 proc.wait(timeout=10)
@@ -145,6 +167,8 @@ def main() -> None:
                   f"compute p99 = {100 * share:.1f}% of the period; "
                   f"final |e| {loop['final_error_mm']:.2f} mm")
             added = live["compute_and_publish_p99_us"] - loop["compute_p99_us"]
+            print(f"{rate:5.0f}Hz loop + live rate {live['rate_hz']:.1f} Hz over {live['cycles']} "
+                  f"cycles; final |e| {live['final_error_mm']:.2f} mm")
             print(f"{rate:5.0f}Hz live view: publish p50 {live['publish_p50_us']:.1f} us, p99 "
                   f"{live['publish_p99_us']:.1f} us; compute + publish p99 "
                   f"{live['compute_and_publish_p99_us']:.1f} us vs compute p99 without live "

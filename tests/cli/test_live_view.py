@@ -284,3 +284,26 @@ def test_feed_publish_allocates_nothing_and_takes_microseconds():
     assert rows[0, COLUMNS.index("board_2_deg")] == 93.0
     assert rows[0, COLUMNS.index("period_ms")] == pytest.approx(8.0)
     assert rows[0, COLUMNS.index("compute_us")] == pytest.approx(20.0)
+
+
+@pytest.mark.parametrize("kind", ["proposed", "pid", "smc", "adrc"])
+def test_controller_diagnostic_is_one_entry_of_diagnostics(kind):
+    """What the live view takes every cycle (one signal, cheaply) equals the full record's."""
+    from softtripod.control.factory import build_controller
+    from softtripod.simulation.nominal_plant import synthetic_model
+
+    ctrl = build_controller({"kind": kind, "settling_time_s": 0.4}, synthetic_model(), 120.0)
+    assert ctrl.diagnostic("d_hat") is None                      # before reset
+    ref = np.zeros((3, 3))
+    for run in range(2):                                        # a reset binds new records
+        ctrl.reset(np.zeros(3), 0.0, np.zeros(3))
+        for k in range(1, 30):
+            ctrl.step(np.array([0.1, 32.7 + 0.05 * k * (run + 1), 0.0]), k / 120.0,
+                      ref + [[0.0, 33.0, 0.0], [0, 0, 0], [0, 0, 0]], np.zeros(3))
+            full = ctrl.diagnostics()
+            for name, value in full.items():
+                np.testing.assert_array_equal(ctrl.diagnostic(name), value)
+        assert ctrl.diagnostic("no such signal") is None
+        d = ctrl.diagnostic("P_hat")
+        d += 1.0                                                 # a copy: the state is untouched
+        np.testing.assert_array_equal(ctrl.diagnostic("P_hat"), full["P_hat"])

@@ -76,6 +76,7 @@ class LimitedController(Controller):
     _diagnostics: dict = {}
     _prm = None
     _state = None
+    _diagnostic_views = None   # (state, {name: view into it}) for diagnostic()
 
     def _limits(self) -> np.ndarray:
         return resolve_limits(self.u_min, self.u_max, self.rate_max, self._owner)
@@ -204,12 +205,19 @@ class LimitedController(Controller):
     def diagnostic(self, name: str) -> np.ndarray | None:
         """One signal of :meth:`diagnostics` (a copy; None before reset or if there is none),
         without building the others: cheap enough for every cycle of the real-time loop."""
-        where = self._diagnostics.get(name)
-        if self._state is None or where is None:
-            return None
-        field, row = where
-        s = self._state[0]
-        return (s[field] if row is None else s[field][row]).copy()
+        state = self._state
+        cache = self._diagnostic_views
+        if cache is None or cache[0] is not state:   # reset binds new records: new views
+            cache = self._diagnostic_views = (state, {})
+        view = cache[1].get(name)
+        if view is None:
+            where = self._diagnostics.get(name)
+            if state is None or where is None:
+                return None
+            field, row = where
+            view = state[field][0] if row is None else state[field][0][row]
+            cache[1][name] = view
+        return view.copy()
 
 
 def homogeneous_records(differentiator):
