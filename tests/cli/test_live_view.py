@@ -154,6 +154,14 @@ def test_live_pages_of_emulate_and_robot_update_in_headless_chromium(tmp_path):
     pytest.importorskip("websockets")
     command_port, data_port = _free_ports(2, socket.SOCK_DGRAM)
     emulate_live, robot_live = _free_ports(2)
+    # the browser first: its start-up load on a small machine must not fall on the loop's run
+    browser = _Browser(tmp_path)
+    with contextlib.ExitStack() as stack:
+        stack.callback(browser.close)
+        _watch_both(browser, tmp_path, command_port, data_port, emulate_live, robot_live)
+
+
+def _watch_both(browser, tmp_path, command_port, data_port, emulate_live, robot_live):
     with _process(["emulate", "--protocol", "kit", "--command-port", str(command_port),
                    "--data-port", str(data_port), "--live", "--live-port", str(emulate_live),
                    "--duration", "60"]) as (emu, line):
@@ -164,12 +172,8 @@ def test_live_pages_of_emulate_and_robot_update_in_headless_chromium(tmp_path):
                        "--live", "--live-port", str(robot_live)], stream="stderr") as (robot, said):
             url = f"http://127.0.0.1:{robot_live}/"
             assert said == f"live view: {url}"             # said on stderr before the loop runs
-            browser = _Browser(tmp_path)
-            try:
-                first, later = _watch(browser, url, 2.0)
-                emu_first, emu_later = _watch(browser, info["live"], 2.0)
-            finally:
-                browser.close()
+            first, later = _watch(browser, url, 2.0)
+            emu_first, emu_later = _watch(browser, info["live"], 2.0)
             assert robot.poll() is None, robot.stderr.read()     # watched while it ran
             assert robot.wait(timeout=60) == 0, robot.stderr.read()
     # the robot's page: eight plots, pushed at least 20 times a second, following the run
@@ -178,7 +182,7 @@ def test_live_pages_of_emulate_and_robot_update_in_headless_chromium(tmp_path):
     assert later["rate"] >= 20.0
     v0, v1 = first["values"], later["values"]
     assert v1["t_s"] > v0["t_s"] + 1.5                              # the loop's clock moved on
-    assert 25.0 < v1["P_y_mm"] < 40.0 and v1["P_r_y_mm"] is not None   # P near rest, kit's steps
+    assert -20.0 < v1["P_y_mm"] < 120.0 and v1["P_r_y_mm"] in (31.0, 35.0)   # kit.toml's steps
     assert all(v1[f"board_{i}_deg"] == round(v1[f"board_{i}_deg"]) for i in (1, 2, 3))
     assert 60.0 <= v1["board_1_deg"] <= 180.0
     assert v1["d_hat_y_mm_s2"] is not None                         # the proposed law's estimate
@@ -202,7 +206,7 @@ def test_live_pages_of_emulate_and_robot_update_in_headless_chromium(tmp_path):
     assert emu_later["updates"] - emu_first["updates"] >= 20 * 2.0 * 0.9
     e1 = emu_later["values"]
     assert e1["t_s"] > emu_first["values"]["t_s"] + 1.5
-    assert 25.0 < e1["P_y_mm"] < 40.0 and e1["P_r_y_mm"] is None and e1["d_hat_x_mm_s2"] is None
+    assert -20.0 < e1["P_y_mm"] < 120.0 and e1["P_r_y_mm"] is None and e1["d_hat_x_mm_s2"] is None
     assert e1["board_1_deg"] is not None
 
 

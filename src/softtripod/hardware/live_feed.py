@@ -85,7 +85,8 @@ class LiveFeed:
         # Advance only once the slot holds the row: a reader never takes a slot being filled.
         self.written += 1
 
-    def read(self, since: int, limit: int | None = None) -> tuple[int, np.ndarray]:
+    def read(self, since: int, limit: int | None = None,
+             max_rows: int | None = None) -> tuple[int, np.ndarray]:
         """The rows published after the first ``since`` ones, oldest first, as numbers.
 
         Parameters
@@ -94,6 +95,9 @@ class LiveFeed:
             Rows the reader already has (0 at first; the returned count afterwards).
         limit : int or None
             At most this many of the newest rows (None: all that are still in the ring).
+        max_rows : int or None
+            At most this many rows, the oldest first (the rest at the next call): bounds the
+            work of one call, e.g. a page's backlog sent in chunks.
 
         Returns
         -------
@@ -105,6 +109,8 @@ class LiveFeed:
         start = max(int(since), end - self.capacity + 1)
         if limit is not None:
             start = max(start, end - int(limit))
+        if max_rows is not None:
+            end = min(end, start + int(max_rows))
         if start >= end:
             return end, np.empty((0, len(COLUMNS)))
         taken = [self._slots[k % self.capacity] for k in range(start, end)]

@@ -34,6 +34,9 @@ DEFAULT_LIVE_PORT = 8765
 MAX_VIEWERS = 8
 #: Rows sent to a page that (re)connects: the last 10 s at 120 Hz.
 _BACKLOG_ROWS = 1200
+#: Most rows per push: a new page's backlog goes in chunks, so that no push holds the
+#: interpreter lock long enough to delay the control loop (about 1 ms at most on a loaded machine).
+_ROWS_PER_PUSH = 60
 
 
 def check_live_address(host: str, allow_remote: bool) -> str:
@@ -214,7 +217,8 @@ class LiveServer:
                 next_update += period
                 if next_update < time.monotonic() - period:
                     next_update = time.monotonic()  # far behind: do not burst to catch up
-                since, rows = self.feed.read(since, limit=_BACKLOG_ROWS)
+                # the backlog's rows wait their turn; beyond it, what was overwritten is dropped
+                since, rows = self.feed.read(since, limit=_BACKLOG_ROWS, max_rows=_ROWS_PER_PUSH)
                 connection.send(_rows_message(rows))
                 self.updates_sent += 1
         except ConnectionClosed:
