@@ -194,13 +194,15 @@ def _watch_both(browser, tmp_path, command_port, data_port, emulate_live, robot_
     recent = np.array([[np.nan if x is None else x for x in row] for row in later["recent"]])
     assert len(recent) == 60
     at = np.searchsorted(t_log, recent[:, 0] - 1e-4)
-    np.testing.assert_allclose(t_log[at], recent[:, 0], atol=1e-4)    # every cycle, none missed
-    np.testing.assert_allclose(log["P_y_mm"][control][at], recent[:, 1], atol=1e-4)
-    np.testing.assert_allclose(log["ref_y_mm"][control][at], recent[:, 2], atol=1e-4)
+    # the log keeps 6 significant digits, the page's pushes 4 decimals: both roundings allowed
+    close = dict(rtol=1e-5, atol=1.5e-4)
+    np.testing.assert_allclose(t_log[at], recent[:, 0], **close)    # every cycle, none missed
+    np.testing.assert_allclose(log["P_y_mm"][control][at], recent[:, 1], **close)
+    np.testing.assert_allclose(log["ref_y_mm"][control][at], recent[:, 2], **close)
     np.testing.assert_allclose(np.degrees(log["u_sent_1_rad"][control][at]), recent[:, 3],
-                               atol=1e-3)
-    np.testing.assert_allclose(log["period_ms"][control][at], recent[:, 4], atol=1e-3)
-    np.testing.assert_allclose(log["compute_us"][control][at], recent[:, 5], atol=1e-2)
+                               rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose(log["period_ms"][control][at], recent[:, 4], **close)
+    np.testing.assert_allclose(log["compute_us"][control][at], recent[:, 5], **close)
     assert np.all(np.diff(at) == 1)                                    # consecutive cycles
     # the emulator's page: the plant's P and the bytes it received; no reference, no d-hat there
     assert emu_later["updates"] - emu_first["updates"] >= 20 * 2.0 * 0.9
