@@ -178,8 +178,9 @@ def _watch_both(browser, tmp_path, command_port, data_port, emulate_live, robot_
             assert robot.wait(timeout=60) == 0, robot.stderr.read()
     # the robot's page: eight plots, pushed at least 20 times a second, following the run
     assert first["connection"] == "open" and first["plots"] == 8
-    assert later["updates"] - first["updates"] >= 20 * 2.0 * 0.9
-    assert later["rate"] >= 20.0
+    summary = {k: (first[k], later[k]) for k in ("updates", "rate", "points", "connection")}
+    assert later["updates"] - first["updates"] >= 20 * 2.0 * 0.9, summary
+    assert later["rate"] >= 20.0, summary
     v0, v1 = first["values"], later["values"]
     assert v1["t_s"] > v0["t_s"] + 1.5                              # the loop's clock moved on
     assert -20.0 < v1["P_y_mm"] < 120.0 and v1["P_r_y_mm"] in (31.0, 35.0)   # kit.toml's steps
@@ -205,7 +206,7 @@ def _watch_both(browser, tmp_path, command_port, data_port, emulate_live, robot_
     np.testing.assert_allclose(log["compute_us"][control][at], recent[:, 5], **close)
     assert np.all(np.diff(at) == 1)                                    # consecutive cycles
     # the emulator's page: the plant's P and the bytes it received; no reference, no d-hat there
-    assert emu_later["updates"] - emu_first["updates"] >= 20 * 2.0 * 0.9
+    assert emu_later["updates"] - emu_first["updates"] >= 20 * 2.0 * 0.9, (emu_first, emu_later)
     e1 = emu_later["values"]
     assert e1["t_s"] > emu_first["values"]["t_s"] + 1.5
     assert -20.0 < e1["P_y_mm"] < 120.0 and e1["P_r_y_mm"] is None and e1["d_hat_x_mm_s2"] is None
