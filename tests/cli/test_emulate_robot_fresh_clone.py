@@ -126,18 +126,16 @@ def test_the_shipped_robot_files_name_files_that_exist(tmp_path, monkeypatch):
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("signum, code, word", [(signal.SIGINT, 130, "interrupted"),
-                                                (signal.SIGTERM, 143, "terminated")],
-                         ids=["SIGINT", "SIGTERM"])
-def test_emulate_exits_130_on_ctrl_c_and_143_on_sigterm(signum, code, word):
-    with _emulate(["--command-port", "0", "--data-port", "0"]) as (emu, _):
-        emu.send_signal(signum)
-        assert emu.wait(timeout=10) == code
-        assert emu.stderr.read().strip().splitlines()[-1] == f"softtripod emulate: {word}"
-    # --duration is a normal end
-    proc = subprocess.run(CLI + ["emulate", "--command-port", "0", "--data-port", "0",
-                                 "--duration", "0.3"], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
+def test_emulate_exits_130_on_ctrl_c_and_143_on_sigterm():
+    cases = [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")]
+    with contextlib.ExitStack() as stack:     # both at once: each takes seconds to start
+        running = [stack.enter_context(_emulate(["--command-port", "0", "--data-port", "0"]))
+                   for _ in cases]
+        for (emu, _), (signum, code, word) in zip(running, cases):
+            emu.send_signal(signum)
+            assert emu.wait(timeout=10) == code
+            assert emu.stderr.read().strip().splitlines()[-1] == f"softtripod emulate: {word}"
+    # (--duration ends with 0: test_emulate_robot_as_a_user.py::test_emulate_starts_once_...)
 
 
 def _raw_multicast_client(port):
