@@ -337,9 +337,15 @@ class Scenario:
             from ..simulation.reduced_plant import build_reduced_plant
             return build_reduced_plant(self.plant, disturbances, path="plant",
                                        base_dir=self.base_dir)
+        if kind == "surrogate":
+            if self.uncertainty is not None:
+                raise ConfigError("'uncertainty' applies only to plant.kind = \"nominal\"")
+            from ..simulation.surrogate_plant import build_surrogate_plant
+            return build_surrogate_plant(self.plant, disturbances, path="plant",
+                                         base_dir=self.base_dir)
         if kind != "nominal":
-            raise ConfigError(f"'plant.kind' must be one of 'nominal', 'fem', 'reduced'; "
-                              f"got {kind!r}")
+            raise ConfigError(f"'plant.kind' must be one of 'nominal', 'fem', 'reduced', "
+                              f"'surrogate'; got {kind!r}")
         cfg = from_dict(NominalPlantConfig, self.plant, "plant")
         if cfg.model is None:
             base = self.nominal_model() if model is None else model
@@ -355,7 +361,7 @@ class Scenario:
         self.sensor_config()
         self.disturbances()
         self.build_controller(model)
-        if self.plant.get("kind") not in ("fem", "reduced"):
+        if self.plant.get("kind") not in ("fem", "reduced", "surrogate"):
             plant = self.build_plant(model)
             try:
                 plant.equilibrium(self.run.u0_rad)

@@ -44,7 +44,7 @@ from .mocap import DEFAULT_MARKER_OFFSETS_MM
 from .plant import Plant
 from .surrogate_kernels import STATE, SurrogateKernel, static_point, surrogate_markers, surrogate_step
 
-__all__ = ["SurrogateModel", "SurrogatePlant", "SurrogatePlantConfig",
+__all__ = ["SurrogateModel", "SurrogatePlant", "SurrogatePlantConfig", "build_surrogate_plant",
            "SurrogateExtrapolationWarning", "SURROGATE_FORMAT"]
 
 #: Version of the file format (part of the cache key).
@@ -387,3 +387,29 @@ class SurrogatePlant(Plant):
         out = np.empty((3, 3))
         surrogate_markers(self._state, self._offsets, out)
         return out
+
+
+def build_surrogate_plant(table: dict, disturbances=(), path: str = "plant",
+                          base_dir: Path | None = None) -> SurrogatePlant:
+    """Build the element-free plant from a scenario's [plant] table (strict; "kind" is ignored).
+
+    Parameters
+    ----------
+    table : dict
+        The parsed TOML table, keys of :class:`SurrogatePlantConfig` (plus "kind").
+    disturbances : sequence of Push or AddedMass
+        The scenario's perturbations.
+    path : str
+        Dotted name of the table, for error messages.
+    base_dir : Path, optional
+        Directory a relative ``model`` path is taken from (the scenario's).
+    """
+    from ..config import from_dict
+    from ..errors import ConfigError
+
+    if not isinstance(table, dict):
+        raise ConfigError(f"'{path}' must be a table; got {table!r}")
+    config = from_dict(SurrogatePlantConfig, {k: v for k, v in table.items() if k != "kind"}, path)
+    if config.model is not None and base_dir is not None and not Path(config.model).is_absolute():
+        config = dataclasses.replace(config, model=str(Path(base_dir) / config.model))
+    return SurrogatePlant(config, tuple(disturbances))
