@@ -23,6 +23,7 @@ __all__ = [
     "HardwareTimeout",
     "PortInUseError",
     "SimulationDiverged",
+    "MissingDependencyError",
 ]
 
 
@@ -107,3 +108,7 @@ class PortInUseError(SofttripodError, OSError):
 
 class SimulationDiverged(SofttripodError, ArithmeticError):
     """A numerical integration produced non-finite values or failed to converge."""
+
+
+class MissingDependencyError(SofttripodError, ImportError):
+    """An optional dependency (an extra such as ``softtripod[gym]``) is not installed."""

@@ -14,10 +14,12 @@ reward and termination are documented in :mod:`softtripod.gym.env`.
 
 from __future__ import annotations
 
+from ..errors import MissingDependencyError
+
 try:
     import gymnasium
 except ImportError as exc:  # pragma: no cover - depends on the installed extras
-    raise ImportError("softtripod.gym needs gymnasium: pip install 'softtripod[gym]'") from exc
+    raise MissingDependencyError("softtripod.gym needs gymnasium: pip install 'softtripod[gym]'") from exc
 
 from .env import TripodEnv, TripodReachEnv, TripodTrackEnv
 from .plants import PLANT_KINDS, Physics, Randomisation

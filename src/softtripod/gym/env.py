@@ -369,7 +369,14 @@ class TripodEnv(gymnasium.Env):
 
 
 class TripodReachEnv(TripodEnv):
-    """``softtripod/TripodReach-v0``: bring P to a target in the workspace (:class:`TripodEnv`)."""
+    """``softtripod/TripodReach-v0``: bring P to a target in the workspace.
+
+    Parameters
+    ----------
+    render_mode, plant, mesh, action_mode, disturbance, randomise, episode_s, frame_rate_hz,
+    latency_s, noise_mm, grid_steps, max_increment_deg, success_mm, hold_s, action_cost
+        As :class:`TripodEnv` (``task="reach"``; episodes of 2 s by default).
+    """
 
     def __init__(self, render_mode: str | None = None, plant: str = "nominal", mesh: str = "coarse",
                  action_mode: str = "angle", disturbance: str | None = None, randomise=False,
@@ -382,7 +389,14 @@ class TripodReachEnv(TripodEnv):
 
 
 class TripodTrackEnv(TripodEnv):
-    """``softtripod/TripodTrack-v0``: follow the paper's or a random reference (:class:`TripodEnv`)."""
+    """``softtripod/TripodTrack-v0``: follow the paper's or a random reference.
+
+    Parameters
+    ----------
+    render_mode, plant, mesh, action_mode, reference, disturbance, randomise, episode_s,
+    frame_rate_hz, latency_s, noise_mm, grid_steps, max_increment_deg, action_cost
+        As :class:`TripodEnv` (``task="track"``; episodes of 10 s by default).
+    """
 
     def __init__(self, render_mode: str | None = None, plant: str = "nominal", mesh: str = "coarse",
                  action_mode: str = "angle", reference: str = "random",

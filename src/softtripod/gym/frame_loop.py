@@ -278,6 +278,24 @@ class PythonLoop(_Loop):
 
 def make_loop(plant, servo_config: ServoConfig, frame_rate_hz: float, latency_s: float,
               n_grid: int, noise_mm: float, marker_offsets) -> _Loop:
-    """The compiled loop for the nominal and element-free plants, the Python one otherwise."""
+    """The compiled loop for the nominal and element-free plants, the Python one otherwise.
+
+    Parameters
+    ----------
+    plant : Plant
+        The simulated robot.
+    servo_config : ServoConfig
+        The servos (the replica is ``servo_config.replica()``).
+    frame_rate_hz : float
+        Capture and control rate, Hz: one period per call.
+    latency_s : float
+        Capture-to-delivery delay, s, rounded to the grid (within one period).
+    n_grid : int
+        Grid steps per period.
+    noise_mm : float
+        Marker noise, mm (the unit noise is given per period).
+    marker_offsets : array_like, shape (3, 3)
+        The rigid body's markers relative to P, mm.
+    """
     cls = CompiledLoop if isinstance(plant, (NominalPlant, SurrogatePlant)) else PythonLoop
     return cls(plant, servo_config, frame_rate_hz, latency_s, n_grid, noise_mm, marker_offsets)

@@ -100,7 +100,8 @@ class Randomisation:
 
 
 def build_plant(kind: str, mesh: str, physics: Physics, disturbances=(), surrogate=None):
-    """The plant ``kind`` with ``physics`` and ``disturbances`` (``surrogate``: a loaded
+    """The plant ``kind`` (:data:`PLANT_KINDS`) of FEM mesh ``mesh`` with ``physics`` and
+    ``disturbances`` (``surrogate``: a loaded
     :class:`~softtripod.simulation.surrogate_plant.SurrogateModel` to reuse)."""
     young = _YOUNG_KPA * physics.young_scale
     if kind == "nominal":
@@ -127,7 +128,8 @@ def build_plant(kind: str, mesh: str, physics: Physics, disturbances=(), surroga
 
 
 def static_map_of(plant, kind: str, mesh: str):
-    """A function U ((n, 3) rad) -> P_s ((n, 3) mm): the plant's static equilibria (nominal: its
+    """A function U ((n, 3) rad) -> P_s ((n, 3) mm): the static equilibria of ``plant``, of plant
+    kind ``kind`` and FEM mesh ``mesh`` (nominal: its
     static gain, exact for the linear model; the others: the FEM's static map of the mesh)."""
     if kind == "nominal":
         P0 = plant.equilibrium(np.zeros(3))

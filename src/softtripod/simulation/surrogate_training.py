@@ -30,6 +30,7 @@ import time as _time
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..errors import DataFileError
 from .disturbances import Push
 from .fem_plant import FemPlantConfig, FemTripodPlant, shared_tripod
 from .surrogate_kernels import STATE, SurrogateKernel, simulate
@@ -73,7 +74,8 @@ def _atomic_savez(path, **arrays) -> None:
 
 
 def fem_trajectories(config: FemPlantConfig, runs, use_cache: bool = True, tag: str = "dyn") -> dict:
-    """P of the full FEM on ``runs`` (open loop, 10 ms steps), cached under ``tag``.
+    """P of the full FEM plant ``config`` on ``runs`` (open loop, 10 ms steps), cached under
+    ``tag`` when ``use_cache``.
 
     Returns
     -------
@@ -129,7 +131,7 @@ def _static_spline(smap):
     spline = smap._spline
     knots = np.ascontiguousarray(spline.t[0], dtype=float)
     if not all(np.array_equal(knots, t) for t in spline.t):
-        raise ValueError("the static map's spline has different knots per arm")
+        raise DataFileError("the static map's spline has different knots per arm")
     return knots, np.ascontiguousarray(spline.c, dtype=float)
 
 
@@ -231,7 +233,8 @@ def train_surrogate(config: FemPlantConfig | None = None, progress=None, use_cac
 
 
 def surrogate_model(mesh: str = "coarse", use_cache: bool = True) -> SurrogateModel:
-    """The element-free model of the default tripod on ``mesh``: trained on first use, then cached."""
+    """The element-free model of the default tripod on ``mesh``: trained on first use, then
+    cached beside the meshes (``use_cache`` False: trained now, nothing read or written)."""
     config = FemPlantConfig(mesh=mesh)
     path = _cache_path(config, "model")
     if use_cache and path.exists():
@@ -254,7 +257,8 @@ def validate_surrogate(model: SurrogateModel, config: FemPlantConfig | None = No
     inputs (:func:`~softtripod.simulation.reduced_plant.holdout_runs`, never trained on), open
     loop in 10 ms steps: name -> :func:`~softtripod.experiments.reduction_report.error_figures`
     (RMS and max of |P - P_FEM|, mm and % of the FEM run's motion range), plus "wall_s" -> the
-    element-free plant's seconds per run."""
+    element-free plant's seconds per run. ``config``: the full plant (default: the model's mesh,
+    default material); ``use_cache``: read and write the FEM runs' cache."""
     from ..experiments.reduction_report import error_figures
     from .reduced_plant import holdout_runs, run_inputs
     from .surrogate_plant import SurrogatePlant, SurrogatePlantConfig
