@@ -19,11 +19,10 @@ def analytic_model() -> SurrogateModel:
     P[..., 1] = 33.0 + 7.0 * np.sin(U).sum(-1)
     P[..., 2] = (radial * np.sin(phi)).sum(-1)
     knots, coef = _static_spline(StaticMap(g, P, "analytic"))
-    C = np.zeros((3, 5, 3, 3))
     positions = np.array([0.2, 0.4, 0.6, 0.8, 1.0])
-    for leg in range(3):
-        for p, s in enumerate(positions):
-            C[leg, p] = np.diag([7e-4, 1.1e-3, 7e-4]) * s
+    C = np.zeros((3, 3, 3, 5, 3, 3))
+    for p, s in enumerate(positions):
+        C[:, :, :, p] = np.diag([7e-4, 1.1e-3, 7e-4]) * s   # axisymmetric: the same for each leg
     return SurrogateModel(knots, coef, (float(g[0]), float(g[-1])), np.full(3, 3.5e6),
-                          np.full(3, 1.3e4), np.full(3, 4e-3), C, positions, 500.0, 250.0, 0.01,
-                          "analytic")
+                          np.full(3, 1.3e4), np.full(3, 4e-3), 0.01, C, np.radians([-20.0, 15.0, 50.0]),
+                          np.zeros((3, 5, 3, 3)), positions, 500.0, 250.0, 0.01, "analytic")

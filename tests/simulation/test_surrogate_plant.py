@@ -48,7 +48,8 @@ def test_spline_matches_the_static_map_interpolant(model, rng):
     from softtripod.simulation.surrogate_training import _static_spline
     knots, coef = _static_spline(smap)
     m = SurrogateModel(knots, coef, model.range_rad, model.stiffness, model.damping,
-                       model.lead_s, model.compliance, model.positions, 500.0, 250.0, 0.01)
+                       model.lead_s, 0.0, model.compliance, model.compliance_angles, model.correction,
+                       model.positions, 500.0, 250.0, 0.01)
     for u in rng.uniform(g[0], g[-1], (50, 3)):
         np.testing.assert_allclose(m.P_static(u), smap.P(u), atol=1e-12)
 
@@ -71,8 +72,9 @@ def test_push_and_mass_move_the_equilibrium_by_the_compliance(model):
     plant.reset()
     for _ in range(50):
         P = plant.step(np.zeros(3), 0.01)
-    C2 = 0.5 * (model.compliance[1, 2] + model.compliance[1, 3])   # 0.7: between 0.6 and 0.8
-    C3 = 0.5 * (model.compliance[2, 1] + model.compliance[2, 2])  # 0.5: between 0.4 and 0.6
+    C = model.compliance[0, 0, 0]
+    C2 = 0.5 * (C[2] + C[3])   # 0.7: between 0.6 and 0.8
+    C3 = 0.5 * (C[1] + C[2])   # 0.5: between 0.4 and 0.6
     expected = P0 + C2 @ np.array(force) + C3 @ (0.02 * np.array([0.0, -9810.0, 0.0]))
     np.testing.assert_allclose(P, expected, atol=1e-9)
 
@@ -101,6 +103,9 @@ def test_extrapolation_warns_and_the_trained_range_does_not(model):
         plant.step(np.radians([100.0, 0.0, 0.0]), 0.01)
     with pytest.warns(SurrogateExtrapolationWarning, match="young_kPa = 500"):
         _plant(model, young_kPa=500.0).reset()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _plant(model, (Push(0.0, 1.0, (-500.0, -1000.0, 0.0), 1, 0.8),)).reset()   # the paper's
     with pytest.warns(SurrogateExtrapolationWarning, match="push of 3000 mN"):
         _plant(model, (Push(0.0, 1.0, (0.0, -3000.0, 0.0), 1, 0.5),)).reset()
 
@@ -115,6 +120,17 @@ def test_modulus_and_damping_rescale_the_dynamics(model):
     # four times E: the same static map, the compliance / 4, the frequencies x 2
     np.testing.assert_allclose(k1.compliance, k0.compliance / 4.0)
     np.testing.assert_allclose(k1.phi, discretise(model.stiffness * 4, model.damping * 4, 0.001)[0])
+
+
+def test_lag_coefficients_are_the_exact_first_order_hold():
+    from softtripod.simulation.surrogate_plant import lag_coefficients
+    tau, dt = 0.003, 0.01
+    a, b0, b1 = lag_coefficients(tau, dt)
+    # y' = (r - y) / tau with r = t / dt (0 -> 1 over the step), y(0) = 0
+    exact = 1.0 - tau / dt * (1.0 - np.exp(-dt / tau))
+    assert b1 == pytest.approx(exact) and a == pytest.approx(np.exp(-dt / tau))
+    assert b0 == pytest.approx(1.0 - a)
+    np.testing.assert_array_equal(lag_coefficients(0.0, dt), [0.0, 1.0, 1.0])
 
 
 def test_bad_use_is_refused(model, tmp_path):
@@ -146,3 +162,23 @@ def test_accuracy_against_the_full_fem_on_held_out_inputs():
         assert f["rms_pct"] <= 2.0, (name, f)
         assert f["max_pct"] <= 5.0, (name, f)
     assert figures["holdout-push-mass"]["range_mm"] > 4.0   # the perturbations did move P
+
+
+def test_compliance_follows_the_pose_and_the_three_fold_symmetry(model, rng):
+    import dataclasses
+
+    from softtripod.simulation.surrogate_plant import leg_rotations
+    C = rng.uniform(1e-4, 1e-3, model.compliance.shape)
+    m = dataclasses.replace(model, compliance=C)
+    g = m.compliance_angles
+    u = np.array([g[2], g[0], g[1]])        # a grid pose: no interpolation in the angles
+    force = np.array([200.0, -400.0, 100.0])
+    R = leg_rotations()
+    for leg in (1, 2, 3):
+        plant = _plant(m, (Push(0.0, 10.0, tuple(force), leg, 0.8, 0.0),))
+        shift = plant.reset(u) - m.P_static(u)
+        k = leg - 1
+        # leg k at pose u is leg 1 at the pose u'_j = u_(j + k) mod 3, turned by R_k
+        idx = [int(np.flatnonzero(g == u[(j + k) % 3])[0]) for j in range(3)]
+        expected = R[k] @ C[idx[0], idx[1], idx[2], 3] @ R[k].T @ force
+        np.testing.assert_allclose(shift, expected, rtol=1e-12, atol=1e-15)

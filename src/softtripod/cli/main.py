@@ -53,6 +53,7 @@ COMMANDS = {
     "reduce": ("softtripod.cli.reduce", "build the reduced-order FEM tripod and its validation report"),
     "sweep": ("softtripod.cli.sweep", "run a robustness study (scenarios x controllers x factors x seeds)"),
     "tune": ("softtripod.cli.tune", "tune controllers on a step scenario (same optimiser, budget, cost)"),
+    "learn": ("softtripod.cli.learn", "train an RL policy on the tripod env and score it"),
 }
 
 

@@ -20,9 +20,11 @@ import numpy as np
 __all__ = []
 
 #: State of the element-free plant: x = (P mm, P' mm/s), the arm angles u (rad) reached at the
-#: end of the last step, s (mm) the quasi-static target then, ps (mm) P_s(u) then, and the clock t (s).
+#: end of the last step, s (mm) the quasi-static target then, ps (mm) P_s(u) then, dr (mm) the
+#: perturbations' static displacement then and d (mm) its lagged value, and the clock t (s).
 STATE = np.dtype([("x", np.float64, 6), ("u", np.float64, 3), ("s", np.float64, 3),
-                  ("ps", np.float64, 3), ("t", np.float64)], align=True)
+                  ("ps", np.float64, 3), ("d", np.float64, 3), ("dr", np.float64, 3),
+                  ("t", np.float64)], align=True)
 
 
 class SurrogateKernel(NamedTuple):
@@ -34,7 +36,11 @@ class SurrogateKernel(NamedTuple):
     g0: np.ndarray          # (6, 3)
     g1: np.ndarray          # (6, 3)
     lead: np.ndarray        # (3,) s: the target leads P_s(u) by lead * dP_s/dt
-    compliance: np.ndarray  # (3 legs, m positions, 3, 3) mm/mN
+    force_lag: np.ndarray   # (3,): a, b0, b1 of the perturbations' first-order lag over one step
+    compliance: np.ndarray  # (a, a, a, m, 3, 3) mm/mN of leg 1 over the poses' grid
+    compliance_angles: np.ndarray  # (a,) rad, the grid of each arm
+    correction: np.ndarray  # (3 legs, m, 3, 3) mm/mN: each leg's own mesh at rest
+    rotations: np.ndarray   # (3, 3, 3): leg 1's frame to leg k's (about y)
     positions: np.ndarray   # (m,) fractions along a leg (increasing, > 0)
     pushes: np.ndarray      # (k, 7) start, end, ramp, position, force (mN); leg in column 7
     push_legs: np.ndarray   # (k,) int64 0..2
@@ -107,25 +113,72 @@ def _static_point(knots, coef, u, out, scratch):
 
 
 @numba.njit(cache=True)
-def _leg_compliance(compliance, positions, leg, s, out):
-    """Compliance (mm/mN, (3, 3)) at fraction s of a leg: linear in s between the trained
-    positions, and from 0 at the clamped arm tip (s = 0) to the first one."""
+def _position_weights(positions, s):
+    """(k, w): the compliance at fraction s is (1 - w) C[k] + w C[k + 1]; k = -1 means w C[0]
+    (from 0 at the clamped arm tip, s = 0, to the first trained fraction)."""
     m = positions.shape[0]
     if s <= positions[0]:
-        w = s / positions[0]
-        for i in range(3):
-            for j in range(3):
-                out[i, j] = w * compliance[leg, 0, i, j]
-        return
+        return -1, s / positions[0]
     k = 0
     while k < m - 2 and s > positions[k + 1]:
         k += 1
     w = (s - positions[k]) / (positions[k + 1] - positions[k])
-    if w > 1.0:
-        w = 1.0
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = (1.0 - w) * compliance[leg, k, i, j] + w * compliance[leg, k + 1, i, j]
+    return k, min(w, 1.0)
+
+
+@numba.njit(cache=True)
+def _grid_weights(grid, x):
+    """(i, w): x lies between grid[i] and grid[i + 1] at fraction w (clamped to the grid)."""
+    n = grid.shape[0]
+    if x <= grid[0]:
+        return 0, 0.0
+    if x >= grid[n - 1]:
+        return n - 2, 1.0
+    i = 0
+    while x > grid[i + 1]:
+        i += 1
+    return i, (x - grid[i]) / (grid[i + 1] - grid[i])
+
+
+@numba.njit(cache=True)
+def _leg_compliance(model, leg, s, u, out):
+    """Compliance (mm/mN, (3, 3)) of P to a force at fraction s of leg ``leg`` (0-2) at arm
+    angles u (rad): leg 1's table at the permuted pose (the tripod's three-fold symmetry,
+    u'_j = u_(j + leg) mod 3), trilinear in the angles and linear in s, turned into leg's frame,
+    plus the leg's own correction at rest (its mesh is not exactly leg 1's)."""
+    C, grid, corr = model.compliance, model.compliance_angles, model.correction
+    k, ws = _position_weights(model.positions, s)
+    i0, w0 = _grid_weights(grid, u[leg % 3])
+    i1, w1 = _grid_weights(grid, u[(1 + leg) % 3])
+    i2, w2 = _grid_weights(grid, u[(2 + leg) % 3])
+    local = model.work[3:6, 0:3]
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for c0 in range(2):
+                f0 = w0 if c0 else 1.0 - w0
+                for c1 in range(2):
+                    f1 = w1 if c1 else 1.0 - w1
+                    for c2 in range(2):
+                        f = f0 * f1 * (w2 if c2 else 1.0 - w2)
+                        cell = C[i0 + c0, i1 + c1, i2 + c2]
+                        if k < 0:
+                            acc += f * ws * cell[0, a, b]
+                        else:
+                            acc += f * ((1.0 - ws) * cell[k, a, b] + ws * cell[k + 1, a, b])
+            local[a, b] = acc
+    R = model.rotations[leg]
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for p in range(3):
+                for q in range(3):
+                    acc += R[a, p] * local[p, q] * R[b, q]
+            if k < 0:
+                acc += ws * corr[leg, 0, a, b]
+            else:
+                acc += (1.0 - ws) * corr[leg, k, a, b] + ws * corr[leg, k + 1, a, b]
+            out[a, b] = acc
 
 
 @numba.njit(cache=True)
@@ -133,12 +186,13 @@ def target(model, u, t, out):
     """s (mm, (3,)) without its lead: P_s(u) plus the static displacement of the pushes and
     masses active at t."""
     _static_point(model.knots, model.coef, u, out, model.basis)
-    _perturbations(model, t, out)
+    _perturbations(model, u, t, out)
 
 
 @numba.njit(cache=True)
-def _perturbations(model, t, out):
-    """Add the static displacement (mm) of the pushes and masses active at t to ``out``."""
+def _perturbations(model, u, t, out):
+    """Add the static displacement (mm) of the pushes and masses active at t, with the arms at
+    u (rad), to ``out``."""
     pushes, masses = model.pushes, model.masses
     if pushes.shape[0] + masses.shape[0] == 0:
         return
@@ -150,14 +204,14 @@ def _perturbations(model, t, out):
         scale = 1.0
         if ramp > 0.0:
             scale = min(1.0, (t - t0) / ramp, (t1 - t) / ramp)
-        _leg_compliance(model.compliance, model.positions, model.push_legs[k], pushes[k, 3], C)
+        _leg_compliance(model, model.push_legs[k], pushes[k, 3], u, C)
         for i in range(3):
             for j in range(3):
                 out[i] += scale * C[i, j] * pushes[k, 4 + j]
     for k in range(masses.shape[0]):
         if t < masses[k, 0]:
             continue
-        _leg_compliance(model.compliance, model.positions, model.mass_legs[k], masses[k, 1], C)
+        _leg_compliance(model, model.mass_legs[k], masses[k, 1], u, C)
         m = masses[k, 2]
         for i in range(3):
             for j in range(3):
@@ -170,12 +224,15 @@ def surrogate_step(model, st, u_end, dt):
     made for) to arm angles ``u_end`` (rad). Returns False (state unchanged) if not finite."""
     s = st[0]
     w = model.work
-    s1, ps1, new = w[0, :3], w[1, :3], w[2]
+    s1, ps1, new, r1, d1 = w[0, :3], w[1, :3], w[2], w[0, 3:6], w[1, 3:6]
     _static_point(model.knots, model.coef, u_end, ps1, model.basis)
-    lead = model.lead
+    r1[0] = r1[1] = r1[2] = 0.0
+    _perturbations(model, u_end, s.t + dt, r1)
+    lead, lag = model.lead, model.force_lag
+    d, r0 = s.d, s.dr
     for i in range(3):
-        s1[i] = ps1[i] + lead[i] * (ps1[i] - s.ps[i]) / dt
-    _perturbations(model, s.t + dt, s1)
+        d1[i] = lag[0] * d[i] + lag[1] * r0[i] + lag[2] * (r1[i] - r0[i])
+        s1[i] = ps1[i] + lead[i] * (ps1[i] - s.ps[i]) / dt + d1[i]
     x, s0 = s.x, s.s
     phi, g0, g1 = model.phi, model.g0, model.g1
     for i in range(6):
@@ -194,6 +251,8 @@ def surrogate_step(model, st, u_end, dt):
         s.u[i] = u_end[i]
         s0[i] = s1[i]
         s.ps[i] = ps1[i]
+        d[i] = d1[i]
+        r0[i] = r1[i]
     s.t += dt
     return True
 

@@ -52,8 +52,25 @@ SURROGATE_FORMAT = 1
 #: How far outside the trained angles a step may go before a warning, rad (one servo degree:
 #: the servos hold their lower limit 0.12 deg below it).
 ANGLE_TOLERANCE_RAD = math.radians(1.0)
+#: Pushes up to this many times the compliance runs' force are accepted without a warning (P is
+#: linear in the force to about 1 % up to the 1.1 N pushes of the training runs).
+FORCE_FACTOR = 3.0
 #: Relative change of E or damping from the trained values accepted without a warning.
 PHYSICS_TOLERANCE = 0.05
+
+
+def leg_rotations() -> np.ndarray:
+    """(3, 3, 3): the rotations about y taking leg 1's frame to leg k's (motor azimuths 0, 120,
+    240 deg: the x axis goes to (cos phi_k, 0, sin phi_k))."""
+    out = np.empty((3, 3, 3))
+    for k in range(3):
+        phi = 2.0 * math.pi * k / 3.0
+        c, s = math.cos(phi), math.sin(phi)
+        out[k] = [[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]]
+    return out
+
+
+_ROTATIONS = leg_rotations()
 
 
 class SurrogateExtrapolationWarning(UserWarning):
@@ -80,8 +97,16 @@ class SurrogateModel:
     lead_s : ndarray, shape (3,)
         The target leads the static map by lead_s * dP_s/dt (s): the drag of the moving clamps
         on the legs through the damping.
-    compliance : ndarray, shape (3, m, 3, 3)
-        dP/dF of a force at each trained fraction of each leg, mm/mN.
+    force_lag_s : float
+        Time constant of the first-order lag of the perturbations' displacement, s.
+    compliance : ndarray, shape (a, a, a, m, 3, 3)
+        dP/dF of a force at each trained fraction of leg 1, at each pose of the grid
+        ``compliance_angles``^3, mm/mN (the other legs by the three-fold symmetry).
+    compliance_angles : ndarray, shape (a,)
+        Each arm's angles of that grid, rad (trilinear between, clamped outside).
+    correction : ndarray, shape (3, m, 3, 3)
+        Each leg's compliance at rest minus leg 1's turned into its frame, mm/mN (the legs'
+        meshes are not exact copies).
     positions : ndarray, shape (m,)
         The trained fractions along a leg (increasing, > 0).
     force_mN : float
@@ -98,7 +123,10 @@ class SurrogateModel:
     stiffness: np.ndarray
     damping: np.ndarray
     lead_s: np.ndarray
+    force_lag_s: float
     compliance: np.ndarray
+    compliance_angles: np.ndarray
+    correction: np.ndarray
     positions: np.ndarray
     force_mN: float
     young_kPa: float
@@ -115,7 +143,10 @@ class SurrogateModel:
         """Write the model to ``path`` (.npz)."""
         np.savez(path, format=SURROGATE_FORMAT, knots=self.knots, coef=self.coef,
                  range_rad=np.asarray(self.range_rad), stiffness=self.stiffness,
-                 damping=self.damping, lead_s=self.lead_s, compliance=self.compliance, positions=self.positions,
+                 damping=self.damping, lead_s=self.lead_s, force_lag_s=self.force_lag_s,
+                 compliance=self.compliance,
+                 compliance_angles=self.compliance_angles, correction=self.correction,
+                 positions=self.positions,
                  force_mN=self.force_mN, young_kPa=self.young_kPa,
                  rayleigh_damping=self.rayleigh_damping, mesh=np.array(self.mesh))
 
@@ -129,7 +160,10 @@ class SurrogateModel:
                                         f"expected {SURROGATE_FORMAT}")
                 return cls(np.array(d["knots"]), np.array(d["coef"]), tuple(d["range_rad"]),
                            np.array(d["stiffness"]), np.array(d["damping"]),
-                           np.array(d["lead_s"]), np.array(d["compliance"]), np.array(d["positions"]),
+                           np.array(d["lead_s"]), float(d["force_lag_s"]),
+                           np.array(d["compliance"]),
+                           np.array(d["compliance_angles"]), np.array(d["correction"]),
+                           np.array(d["positions"]),
                            float(d["force_mN"]), float(d["young_kPa"]),
                            float(d["rayleigh_damping"]), str(d["mesh"]))
         except (OSError, KeyError, ValueError) as exc:
@@ -174,6 +208,15 @@ def _discretise_cached(stiffness: tuple, damping: tuple, dt: float):
     for a in (phi, g0, g1):
         a.flags.writeable = False
     return phi, g0, g1
+
+
+def lag_coefficients(tau_s: float, dt: float) -> np.ndarray:
+    """(a, b0, b1) of a first-order lag y' = (r - y) / tau with r linear over a step of ``dt``
+    s: y+ = a y + b0 r0 + b1 (r1 - r0) (exact; tau = 0 gives y+ = r1)."""
+    if tau_s <= 0.0:
+        return np.array([0.0, 1.0, 1.0])
+    a = math.exp(-dt / tau_s)
+    return np.array([a, 1.0 - a, 1.0 - tau_s * (1.0 - a) / dt])
 
 
 def discretise(stiffness, damping, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -269,14 +312,16 @@ class SurrogatePlant(Plant):
         self._damping = m.damping * e_ratio * d_ratio
         # the lead is a damping over a stiffness: it scales with the damping alone
         self._lead = np.ascontiguousarray(m.lead_s * d_ratio)
+        self._force_lag = float(m.force_lag_s) * d_ratio
         self._compliance = np.ascontiguousarray(m.compliance / e_ratio)
+        self._correction = np.ascontiguousarray(m.correction / e_ratio)
         pushes, push_legs, masses, mass_legs = [], [], [], []
         for i, dist in enumerate(self.disturbances):
             if isinstance(dist, Push):
                 f = float(np.linalg.norm(dist.force_mN))
-                if f > 2.0 * m.force_mN:
-                    warnings.warn(f"SurrogatePlant: a push of {f:.0f} mN, more than twice the trained "
-                                  f"{m.force_mN:.0f} mN (the compliance is linear)",
+                if f > FORCE_FACTOR * m.force_mN:
+                    warnings.warn(f"SurrogatePlant: a push of {f:.0f} mN, more than {FORCE_FACTOR:g} "
+                                  f"times the trained {m.force_mN:.0f} mN (the compliance is linear)",
                                   SurrogateExtrapolationWarning, stacklevel=3)
                 pushes.append([dist.start_s, dist.end_s, dist.ramp_s, dist.position, *dist.force_mN])
                 push_legs.append(dist.leg - 1)
@@ -306,7 +351,8 @@ class SurrogatePlant(Plant):
             self._dt = dt
         m = self.model
         k = SurrogateKernel(m.knots, m.coef, self._phi, self._g0, self._g1, self._lead,
-                            self._compliance,
+                            lag_coefficients(self._force_lag, dt),
+                            self._compliance, m.compliance_angles, self._correction, _ROTATIONS,
                             m.positions, self._pushes, self._push_legs, self._masses,
                             self._mass_legs, np.empty((6, 6)), np.empty((5, 4)))
         return k, self._state
@@ -338,7 +384,8 @@ class SurrogatePlant(Plant):
         self._phi = self._g0 = self._g1 = np.zeros((6, 6))   # the target needs no dynamics
         self._dt = None
         k = SurrogateKernel(self.model.knots, self.model.coef, self._phi, self._g0, self._g1,
-                            self._lead, self._compliance, self.model.positions, self._pushes,
+                            self._lead, lag_coefficients(0.0, 1.0), self._compliance,
+                            self.model.compliance_angles, self._correction, _ROTATIONS, self.model.positions, self._pushes,
                             self._push_legs, self._masses, self._mass_legs, np.empty((6, 6)),
                             np.empty((5, 4)))
         s = np.empty(3)
@@ -347,6 +394,7 @@ class SurrogatePlant(Plant):
         state["x"][0, :3] = s
         state["s"] = s
         state["ps"] = self.model.P_static(u0)
+        state["d"] = state["dr"] = s - state["ps"][0]
         state["u"] = u0
         self._x = state["x"][0]
         self._kernels = {}

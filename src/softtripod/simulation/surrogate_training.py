@@ -6,9 +6,14 @@ Three parts, each from the FEM plant of the mesh (:class:`FemTripodPlant`, defau
    on a 9^3 grid of the servo range, 14-15 deg apart, tensor cubic spline; its error against
    fresh FEM solves is at most 0.08 mm on the coarse mesh, fem.md). Shared with the workspace
    tools and cached beside the meshes.
-2. **Compliance** C(leg, sigma): P's static displacement under +-``COMPLIANCE_FORCE_MN`` along
-   each axis at ``COMPLIANCE_POSITIONS`` of each leg at the rest pose (central differences,
-   each run held until settled).
+2. **Compliance** C(leg, sigma, u): P's static displacement under +-``COMPLIANCE_FORCE_MN``
+   along each axis at ``COMPLIANCE_POSITIONS`` of leg 1 (central differences), at the 27 poses
+   of ``COMPLIANCE_ANGLES_RAD``^3 (a 20 g mass or a 1 N push moves P 40 % more with the arms at
+   (25, 10, 10) deg than at rest); the other legs by the tripod's three-fold symmetry, plus each
+   leg's own correction measured at rest (their meshes differ by a few per cent). One FEM run per
+   pose holds the angles and applies the 30 pushes one after the other, 0.2 s each. The
+   perturbations' displacement follows its static value through a first-order lag whose time
+   constant is fitted to the push and mass training runs (1.1 N pushes and 20 g masses).
 3. **Dynamics** K, D: output-error least squares of the element-free plant's P against the full
    FEM's on the perturbation-free training runs of the reduced model
    (:func:`~softtripod.simulation.reduced_plant.training_runs`: the "kit" and "paper"
@@ -37,22 +42,27 @@ from .surrogate_kernels import STATE, SurrogateKernel, simulate
 from .surrogate_plant import SURROGATE_FORMAT, SurrogateModel, discretise
 
 __all__ = ["train_surrogate", "surrogate_model", "validate_surrogate", "fem_trajectories", "DYNAMICS_RUNS",
-           "COMPLIANCE_POSITIONS", "COMPLIANCE_FORCE_MN", "SURROGATE_TRAINING_VERSION"]
+           "COMPLIANCE_POSITIONS", "COMPLIANCE_ANGLES_RAD", "COMPLIANCE_FORCE_MN", "SURROGATE_TRAINING_VERSION"]
 
 #: Version of the training set (part of the cache key).
-SURROGATE_TRAINING_VERSION = 1
+SURROGATE_TRAINING_VERSION = 3
 #: Fractions along each leg where the compliance is measured.
 COMPLIANCE_POSITIONS = (0.2, 0.4, 0.6, 0.8, 1.0)
+#: Each arm's angles of the poses where the compliance is measured, rad (-20, 15, 50 deg).
+COMPLIANCE_ANGLES_RAD = tuple(math.radians(a) for a in (-20.0, 15.0, 50.0))
 #: Force of the compliance runs, mN (the paper's push is about 1 N).
 COMPLIANCE_FORCE_MN = 500.0
-#: Settling time of a compliance run, s (the first modes settle in about 30 ms).
-_SETTLE_S = 0.25
+#: Settling time of each push of a compliance run, s (P settles in about 30 ms).
+_SETTLE_S = 0.2
 #: Training runs the dynamics are fitted on (those without perturbations).
 DYNAMICS_RUNS = ("excitation-kit", "excitation-paper", "steps", "multisine-1", "multisine-2")
 _DT_S = 0.01
 _FREQUENCY_BOUNDS_HZ = (5.0, 300.0)
 _ZETA_BOUNDS = (0.7, 5.0)
 _LEAD_BOUND_S = 0.02
+_FORCE_LAG_BOUND_S = 0.1
+#: Training runs the perturbations' lag is fitted on.
+PERTURBATION_RUNS = ("push-leg1", "push-leg2", "push-leg3", "mass-leg1", "mass-leg2", "mass-leg3")
 
 
 def _cache_path(config: FemPlantConfig, what: str):
@@ -105,26 +115,63 @@ def fem_trajectories(config: FemPlantConfig, runs, use_cache: bool = True, tag: 
     return out
 
 
-def _compliance(config: FemPlantConfig) -> np.ndarray:
-    """C (3 legs, positions, 3, 3) mm/mN at the rest pose, by central differences."""
-    tripod = shared_tripod(config)
-    n_steps = int(round(_SETTLE_S / _DT_S))
-    C = np.empty((3, len(COMPLIANCE_POSITIONS), 3, 3))
-    for leg in range(3):
+def _pushed_run(config: FemPlantConfig, tripod, u, legs) -> np.ndarray:
+    """P's static displacement (mm) under each push of ``_push_sequence(legs)`` at the arm angles
+    u (rad), from one FEM run holding u with the pushes one after the other, each settling for
+    ``_SETTLE_S``: (len(legs), positions, 3 axes, 2 signs, 3)."""
+    pushes, index = [], []
+    t = _SETTLE_S
+    for leg in legs:
         for p, position in enumerate(COMPLIANCE_POSITIONS):
             for axis in range(3):
-                ends = []
-                for sign in (1.0, -1.0):
+                for j, sign in enumerate((1.0, -1.0)):
                     force = np.zeros(3)
                     force[axis] = sign * COMPLIANCE_FORCE_MN
-                    push = Push(0.0, 100.0, tuple(force), leg + 1, position, 0.0)
-                    plant = FemTripodPlant(config, (push,), tripod=tripod)
-                    plant.reset(np.zeros(3))
-                    for _ in range(n_steps):
-                        P = plant.step(np.zeros(3), _DT_S)
-                    ends.append(P)
-                C[leg, p, :, axis] = (ends[0] - ends[1]) / (2.0 * COMPLIANCE_FORCE_MN)
-    return C
+                    pushes.append(Push(t, _SETTLE_S, tuple(force), leg + 1, position, 0.0))
+                    index.append((legs.index(leg), p, axis, j))
+                    t += _SETTLE_S
+    plant = FemTripodPlant(config, tuple(pushes), tripod=tripod)
+    P0 = plant.reset(u)
+    steps = int(round(_SETTLE_S / _DT_S))
+    out = np.empty((len(legs), len(COMPLIANCE_POSITIONS), 3, 2, 3))
+    for _ in range(steps):           # settle at rest under u
+        plant.step(u, _DT_S)
+    for idx in index:
+        for _ in range(steps):
+            P = plant.step(u, _DT_S)
+        out[idx] = P - P0
+    return out
+
+
+def _compliance(config: FemPlantConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Leg 1's compliance over the poses of ``COMPLIANCE_ANGLES_RAD``^3 (a, a, a, m, 3, 3) and
+    each leg's correction at rest (3, m, 3, 3), mm/mN, by central differences."""
+    from .surrogate_plant import leg_rotations
+
+    tripod = shared_tripod(config)
+    grid = COMPLIANCE_ANGLES_RAD
+    a, m = len(grid), len(COMPLIANCE_POSITIONS)
+
+    def central(d):
+        # d[..., axis, sign, component] -> C[..., component, axis]
+        return np.swapaxes((d[..., 0, :] - d[..., 1, :]) / (2.0 * COMPLIANCE_FORCE_MN), -1, -2)
+    C = np.empty((a, a, a, m, 3, 3))
+    for i in range(a):
+        for j in range(a):
+            for k in range(a):
+                u = np.array([grid[i], grid[j], grid[k]])
+                C[i, j, k] = central(_pushed_run(config, tripod, u, [0])[0])
+    rest = central(_pushed_run(config, tripod, np.zeros(3), [0, 1, 2]))   # (3, m, 3, 3)
+    # leg 1's table at rest, trilinear as the kernel evaluates it
+    i0 = int(np.searchsorted(grid, 0.0)) - 1
+    w = (0.0 - grid[i0]) / (grid[i0 + 1] - grid[i0])
+    c1 = sum(C[i0 + b0, i0 + b1, i0 + b2] * ((w if b0 else 1 - w) * (w if b1 else 1 - w)
+                                              * (w if b2 else 1 - w))
+             for b0 in (0, 1) for b1 in (0, 1) for b2 in (0, 1))
+    R = leg_rotations()
+    correction = np.stack([rest[k] - np.einsum("ap,mpq,bq->mab", R[k], c1, R[k])
+                           for k in range(3)])
+    return C, correction
 
 
 def _static_spline(smap):
@@ -139,8 +186,10 @@ def _open_loop(model: SurrogateModel, stiffness, damping, lead, u: np.ndarray) -
     """P (n, 3) of the element-free plant from rest at u[0] through u[1:], 10 ms steps."""
     phi, g0, g1 = discretise(stiffness, damping, _DT_S)
     empty = np.zeros((0, 7)), np.zeros(0, np.int64), np.zeros((0, 6)), np.zeros(0, np.int64)
+    from .surrogate_plant import _ROTATIONS
     k = SurrogateKernel(model.knots, model.coef, phi, g0, g1, np.ascontiguousarray(lead),
-                        model.compliance, model.positions, empty[0], empty[1], empty[2], empty[3],
+                        np.array([0.0, 1.0, 1.0]), model.compliance, model.compliance_angles, model.correction, _ROTATIONS,
+                        model.positions, empty[0], empty[1], empty[2], empty[3],
                         np.empty((6, 6)), np.empty((5, 4)))
     st = np.zeros(1, STATE)
     P0 = model.P_static(u[0])
@@ -182,6 +231,26 @@ def _fit_dynamics(model: SurrogateModel, data: dict) -> tuple[np.ndarray, np.nda
                   "rms_mm": float(np.sqrt(np.mean(fit.fun ** 2)))}
 
 
+def _fit_force_lag(model: SurrogateModel, config: FemPlantConfig, runs, data: dict
+                   ) -> tuple[float, float]:
+    """The perturbations' lag (s) minimising the RMS error of P on the push and mass runs."""
+    from scipy.optimize import minimize_scalar
+
+    from .reduced_plant import run_inputs
+    from .surrogate_plant import SurrogatePlant, SurrogatePlantConfig
+
+    cfg = SurrogatePlantConfig(mesh=config.mesh, young_kPa=config.young_kPa, damping=config.damping)
+
+    def rms(tau):
+        m = dataclasses.replace(model, force_lag_s=float(tau))
+        err = [run_inputs(SurrogatePlant(cfg, r.disturbances, model=m), r, _DT_S)["P"]
+               - data[r.name]["P"] for r in runs]
+        return float(np.sqrt(np.mean(np.concatenate(err) ** 2)))
+    fit = minimize_scalar(rms, bounds=(0.0, _FORCE_LAG_BOUND_S), method="bounded",
+                          options={"xatol": 2e-4})
+    return float(fit.x), float(fit.fun)
+
+
 def train_surrogate(config: FemPlantConfig | None = None, progress=None, use_cache: bool = True
                     ) -> tuple[SurrogateModel, dict]:
     """Train the element-free model of ``config``'s tripod (module docstring).
@@ -214,9 +283,10 @@ def train_surrogate(config: FemPlantConfig | None = None, progress=None, use_cac
     record["static_map_s"] = _time.perf_counter() - tic
     tic = _time.perf_counter()
     say("compliance")
-    C = _compliance(config)
+    C, correction = _compliance(config)
     record["compliance_s"] = _time.perf_counter() - tic
-    model = SurrogateModel(knots, coef, smap.range_rad, np.ones(3), np.ones(3), np.zeros(3), C,
+    model = SurrogateModel(knots, coef, smap.range_rad, np.ones(3), np.ones(3), np.zeros(3), 0.0, C,
+                           np.asarray(COMPLIANCE_ANGLES_RAD), correction,
                            np.asarray(COMPLIANCE_POSITIONS, float), COMPLIANCE_FORCE_MN,
                            config.young_kPa, config.damping, config.mesh)
     tic = _time.perf_counter()
@@ -229,7 +299,16 @@ def train_surrogate(config: FemPlantConfig | None = None, progress=None, use_cac
     k, d, lead, fit = _fit_dynamics(model, data)
     record["fit_s"] = _time.perf_counter() - tic
     record["fit"] = fit
-    return dataclasses.replace(model, stiffness=k, damping=d, lead_s=lead), record
+    model = dataclasses.replace(model, stiffness=k, damping=d, lead_s=lead)
+    say("perturbation lag fit")
+    tic = _time.perf_counter()
+    pert_runs = [r for r in training_runs(tripod.geometry) if r.name in PERTURBATION_RUNS]
+    pert = fem_trajectories(config, pert_runs, use_cache, tag="pert")
+    record["fem_runs_s"] += pert.pop("wall_s")
+    tau, rms = _fit_force_lag(model, config, pert_runs, pert)
+    record["force_lag_fit_s"] = _time.perf_counter() - tic
+    record["force_lag"] = {"tau_s": tau, "rms_mm": rms}
+    return dataclasses.replace(model, force_lag_s=tau), record
 
 
 def surrogate_model(mesh: str = "coarse", use_cache: bool = True) -> SurrogateModel:
