@@ -20,7 +20,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 BENCHMARKS = ["bench_differentiators.py", "bench_controller.py", "bench_closed_loop.py",
               "bench_fem_core.py", "bench_fem_tripod.py", "bench_reduced.py", "bench_robot_loop.py",
-              "bench_engine.py"]
+              "bench_engine.py", "bench_surrogate.py", "bench_gym.py"]
 
 
 def machine_description() -> str:

@@ -182,3 +182,22 @@ def test_compliance_follows_the_pose_and_the_three_fold_symmetry(model, rng):
         idx = [int(np.flatnonzero(g == u[(j + k) % 3])[0]) for j in range(3)]
         expected = R[k] @ C[idx[0], idx[1], idx[2], 3] @ R[k].T @ force
         np.testing.assert_allclose(shift, expected, rtol=1e-12, atol=1e-15)
+
+
+def test_scenario_plant_table_builds_the_element_free_plant(model, tmp_path):
+    import tomllib
+
+    from softtripod import scenarios
+    from softtripod.errors import ConfigError
+    from softtripod.experiments.scenario import Scenario
+    model.save(tmp_path / "m.npz")
+    data = tomllib.loads(scenarios.path("examples/step_y.toml").read_text())
+    data.pop("uncertainty", None)
+    scenario = Scenario.from_dict({**data, "plant": {"kind": "surrogate", "model": "m.npz"}},
+                                  base_dir=tmp_path)
+    plant = scenario.build_plant()
+    assert isinstance(plant, SurrogatePlant)
+    np.testing.assert_allclose(plant.reset(), model.P_static(np.zeros(3)))
+    with pytest.raises(ConfigError, match="young"):
+        Scenario.from_dict({**data, "plant": {"kind": "surrogate", "young": 3.0}},
+                           base_dir=tmp_path).build_plant()
