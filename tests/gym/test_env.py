@@ -151,3 +151,16 @@ def test_surrogate_plant_runs_compiled_and_deterministic():
     assert a._fn is not None
     np.testing.assert_array_equal(obs_a, obs_b)
     assert np.all(np.isfinite(obs_a))
+
+
+def test_randomised_surrogate_warns_once_per_kind_of_extrapolation():
+    from softtripod.simulation.surrogate_plant import SurrogateExtrapolationWarning
+    env = TripodReachEnv(plant="surrogate", randomise=True)
+    env._surrogate_model = analytic_model()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for seed in range(6):
+            env.reset(seed=seed)
+    messages = [str(w.message) for w in caught if w.category is SurrogateExtrapolationWarning]
+    assert 1 <= len(messages) <= 2            # young_kPa and damping, each said once
+    assert len({m.split("=")[0] for m in messages}) == len(messages)

@@ -43,6 +43,7 @@ gives the same episode. Units: mm, s, rad (degrees only in ``max_increment_deg``
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import gymnasium
@@ -229,7 +230,7 @@ class TripodEnv(gymnasium.Env):
         # randomised physics leaves the element-free model's training data by design: say so
         # once per kind of message, not at every reset
         for w in caught:
-            key = (w.category, str(w.message).split(" is ")[0])
+            key = (w.category, re.sub(r"[-+]?\d[\d.e+-]*", "#", str(w.message)))
             if key not in self._warned:
                 self._warned.add(key)
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)

@@ -8,7 +8,9 @@ and masses and, by default, domain randomisation, on the element-free plant. :fu
 runs the trained policy, deterministic, on the paper's tracking reference (20 s) and on the
 step-to-the-y-axis target of the paper's first experiment (2.5 s), on any plant (the FEM by
 default), and scores P_true with :mod:`softtripod.simulation.metrics` (RMS and maximum error,
-settling time in a 1 mm band), the metrics every other controller is scored with.
+settling time in the experiments' 0.5 mm band), the metrics every other controller is scored
+with. The step starts at t = 0 (the experiment's at 0.2 s, after a rest the policy does not
+need).
 
 Units: mm, s, rad.
 """
@@ -23,10 +25,13 @@ import numpy as np
 from ..errors import MissingDependencyError, ParameterError
 from ..simulation import metrics
 
-__all__ = ["train_policy", "score_policy", "SCORE_STEP_MM"]
+__all__ = ["train_policy", "score_policy", "SCORE_STEP_MM", "SCORE_BAND_MM"]
 
-#: The step of :func:`score_policy`'s reach run: 10 mm down the y axis from the rest point, mm.
-SCORE_STEP_MM = (0.0, -10.0, 0.0)
+#: The step of :func:`score_policy`'s reach run: 10 mm up the y axis from the rest point, as the
+#: paper's first experiment (``paper/step_y.toml``), mm.
+SCORE_STEP_MM = (0.0, 10.0, 0.0)
+#: Settling band of the scores, mm (the experiments' ``metrics.band_mm``).
+SCORE_BAND_MM = 0.5
 
 
 def _sb3():
@@ -120,7 +125,7 @@ def _episode(policy, env, seed: int, options=None) -> dict:
     t, P, ref = np.array(t), np.array(P), np.array(ref)
     err = P - ref
     return {"rms_error_mm": metrics.rms_error(t, err), "max_error_mm": metrics.max_error(t, err),
-            "settling_time_s": metrics.settling_time(t, err, 1.0), "diverged": bool(info["diverged"])}
+            "settling_time_s": metrics.settling_time(t, err, SCORE_BAND_MM), "diverged": bool(info["diverged"])}
 
 
 def score_policy(path, plant: str = "fem", mesh: str = "coarse", seed: int = 0) -> dict:
@@ -140,8 +145,8 @@ def score_policy(path, plant: str = "fem", mesh: str = "coarse", seed: int = 0) 
     Returns
     -------
     dict
-        "tracking" (the paper's reference, 20 s) and "step_y" (10 mm down the y axis, 2.5 s):
-        each "rms_error_mm", "max_error_mm", "settling_time_s" (1 mm band; NaN if never),
+        "tracking" (the paper's reference, 20 s) and "step_y" (10 mm up the y axis, 2.5 s):
+        each "rms_error_mm", "max_error_mm", "settling_time_s" (0.5 mm band; inf if never),
         "diverged", of the true P.
     """
     sb3 = _sb3()
