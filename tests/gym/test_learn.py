@@ -26,6 +26,7 @@ def test_learn_command_trains_saves_and_scores(tmp_path):
         s = record["scores"][name]
         assert np.isfinite(s["rms_error_mm"]) and s["max_error_mm"] >= s["rms_error_mm"] > 0.0
         assert not s["diverged"]
+        assert s["settling_time_s"] is None or s["settling_time_s"] >= 0.0   # null: never settled
 
 
 def test_learn_refuses_a_bad_step_count(tmp_path):

@@ -63,11 +63,16 @@ def run(args: argparse.Namespace) -> int:
     print(f"policy: {out} ({args.steps} steps on {args.plant} in {trained['wall_s']:.0f} s, "
           f"{trained['steps_per_s']:.0f} steps/s)")
     scores = score_policy(out, args.score_plant, args.mesh, args.seed)
+    from ..simulation.metrics import to_json_value
+
     record = {"training": {**trained, "plant": args.plant, "randomise": not args.no_randomise,
                            "mesh": args.mesh, "seed": args.seed},
-              "score_plant": args.score_plant, "scores": scores}
+              "score_plant": args.score_plant,
+              # a settling time that never came (inf) is written as null
+              "scores": {name: {k: (v if isinstance(v, bool) else to_json_value(v))
+                                for k, v in s.items()} for name, s in scores.items()}}
     tmp = score_path.with_name(score_path.name + ".partial")
-    tmp.write_text(json.dumps(record, indent=2, default=float) + "\n", encoding="utf-8")
+    tmp.write_text(json.dumps(record, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     tmp.replace(score_path)
     for name, s in scores.items():
         print(f"{name} on {args.score_plant}: RMS {s['rms_error_mm']:.2f} mm, max "

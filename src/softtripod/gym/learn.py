@@ -125,7 +125,8 @@ def _episode(policy, env, seed: int, options=None) -> dict:
     t, P, ref = np.array(t), np.array(P), np.array(ref)
     err = P - ref
     return {"rms_error_mm": metrics.rms_error(t, err), "max_error_mm": metrics.max_error(t, err),
-            "settling_time_s": metrics.settling_time(t, err, SCORE_BAND_MM), "diverged": bool(info["diverged"])}
+            "settling_time_s": metrics.settling_time(t, err, SCORE_BAND_MM),
+            "diverged": bool(info["diverged"])}
 
 
 def score_policy(path, plant: str = "fem", mesh: str = "coarse", seed: int = 0) -> dict:
