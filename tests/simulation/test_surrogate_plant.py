@@ -200,4 +200,4 @@ def test_scenario_plant_table_builds_the_element_free_plant(model, tmp_path):
     np.testing.assert_allclose(plant.reset(), model.P_static(np.zeros(3)))
     with pytest.raises(ConfigError, match="young"):
         Scenario.from_dict({**data, "plant": {"kind": "surrogate", "young": 3.0}},
-                           base_dir=tmp_path).build_plant()
+                           base_dir=tmp_path).check()     # at load time, before any training

@@ -361,7 +361,9 @@ class Scenario:
         self.sensor_config()
         self.disturbances()
         self.build_controller(model)
-        if self.plant.get("kind") not in ("fem", "reduced", "surrogate"):
+        if self.plant.get("kind") == "surrogate":
+            self.build_plant(model)     # checks the table; the model is loaded at reset
+        elif self.plant.get("kind") not in ("fem", "reduced"):
             plant = self.build_plant(model)
             try:
                 plant.equilibrium(self.run.u0_rad)
