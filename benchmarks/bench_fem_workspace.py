@@ -57,7 +57,8 @@ def _summary(checks):
 
 def run_mesh(level: str, args) -> dict:
     t_start = time.perf_counter()
-    tripod = Tripod(level=level)
+    tripod = Tripod(level=level, poisson=args.poisson, formulation=args.formulation,
+                    contact=args.contact)
     solver = ws.StaticSolver(tripod)
     surface = contact.SiliconeSurface(tripod)
     poses = []
@@ -99,6 +100,8 @@ def run_mesh(level: str, args) -> dict:
           f"off the axis at most {np.hypot(P_eq[:, 0], P_eq[:, 2]).max():.2f} mm")
 
     # contact-free range (before the sections, which also use it)
+    if args.contact:  # with contact the whole range is used: no contact-free range
+        return _targets_only(level, tripod, smap, solver, t_start, poses)
     free = contact.contact_free_range(solver)
     # the targets and circles use the recommended range (the same for every mesh)
     free_range = contact.CONTACT_FREE_RANGE_RAD
@@ -209,6 +212,36 @@ def run_mesh(level: str, args) -> dict:
             "map_s": t_map, "duration_s": duration}
 
 
+def _targets_only(level, tripod, smap, solver, t_start, poses) -> dict:
+    """The reach and the paper's targets over the whole range (the physics of --contact)."""
+    P0 = smap.P0
+    zones = ws.check_targets(smap, ws.zone_targets(P0), None)
+    steps = ws.check_targets(smap, ws.step_targets(P0), None)
+    sectors = [ws.horizontal_reach(smap, P0, 2.0 * math.pi * k / 3.0, tol_mm=0.02) for k in range(3)]
+    r_rest, _, _ = ws.largest_circle(smap, [0.0, P0[1], 0.0], 72, tol_mm=0.02)
+    print(f"[whole range, contact] largest circle at the rest height {r_rest:.2f} mm; from P0 "
+          f"towards motors 1, 2, 3: {', '.join(f'{r:.2f}' for r in sectors)} mm")
+    print("[whole range, contact] zones 10 mm out: " + "; ".join(
+        f"{k + 1}: " + (f"reachable, u {np.round(_deg(c.u_rad), 1)} deg, margin "
+                       f"{math.degrees(c.angle_margin_rad):.1f} deg" if c.reachable
+                       else f"out by {c.distance_mm:.2f} mm") for k, c in enumerate(zones)))
+    print("[whole range, contact] steps: " + "; ".join(
+        f"{name}: " + (f"reachable, margin {math.degrees(c.angle_margin_rad):.1f} deg"
+                       if c.reachable else f"out by {c.distance_mm:.2f} mm")
+        for name, c in zip(("+10 mm", "-10 mm"), steps)))
+    worst = {k: min(poses, key=lambda p: p[k]) for k in ("body", "arm", "jaws", "base")}
+    for k, p in worst.items():
+        print(f"over {len(poses)} poses: smallest {k} {p[k]:.3f} at u = "
+              f"{np.round(_deg(p['u']), 1)} deg")
+    duration = time.perf_counter() - t_start
+    print(f"{level}: {duration:.0f} s", flush=True)
+    return {"level": level, "P0_mm": P0.tolist(), "rest_circle_mm": r_rest,
+            "towards_motors_mm": sectors, "contact_worst": worst,
+            "zones": [{"reachable": c.reachable, "distance_mm": c.distance_mm} for c in zones],
+            "steps": [{"reachable": c.reachable, "distance_mm": c.distance_mm} for c in steps],
+            "duration_s": duration}
+
+
 def plot(results: list[dict], out: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -307,6 +340,12 @@ def main(argv=None) -> int:
                         help="random poses for the spline check and the contact sample (16)")
     parser.add_argument("--data", type=Path, default=None,
                         help="folder of the JSON numbers and the maps (default: --out)")
+    parser.add_argument("--poisson", type=float, default=0.45, help="Poisson's ratio (0.45)")
+    parser.add_argument("--formulation", default="standard",
+                        choices=("standard", "nodal-pressure"), help="element formulation")
+    parser.add_argument("--contact", action="store_true",
+                        help="penalty contact with the servo parts: reach and targets over the "
+                             "whole range (no figures)")
     parser.add_argument("--plot-only", action="store_true",
                         help="redraw the figures and the table from the JSON files in --data")
     args = parser.parse_args(argv)
@@ -321,8 +360,13 @@ def main(argv=None) -> int:
             results.append(json.loads(path.read_text()))
             continue
         res = run_mesh(level, args)
+        if args.contact:
+            path = args.data / f"workspace_{level}_contact.json"
         path.write_text(json.dumps(res, indent=1))
         results.append(res)
+    if args.contact:
+        print(f"\ntotal {time.perf_counter() - t0:.0f} s")
+        return 0
     plot(results, args.out)
     table(results)
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")

@@ -57,7 +57,9 @@ def assemble(tripod, model=None, increments: int = ASSEMBLY_INCREMENTS) -> np.nd
     if not isinstance(increments, (int, np.integer)) or increments < 1:
         raise ConfigError(f"The 'increments' parameter of assemble must be an integer >= 1; "
                           f"got {increments!r}")
-    model = tripod.build_model() if model is None else model
+    # The assembly path moves the servo bodies too: it is solved without contact (at rest the
+    # silicone touches nothing; a contact model re-equilibrates there, Tripod.static_pose).
+    model = tripod.build_model(contact=False) if model is None else model
     x = tripod.rest_positions.copy()
     zero = np.zeros(3)
     for j in range(1, int(increments) + 1):

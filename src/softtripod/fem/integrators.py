@@ -255,8 +255,10 @@ class _ImplicitScheme(abc.ABC):
         warped = c_k if kind == "warped" else 0.0
         projected = c_k if kind == "projected" else 0.0
         if x is self.x:
-            return model._combined_data(x, self._free, mass, exact, warped + damping, projected)
-        pat, data, inverted = model._combined_data(x, self._free, mass, exact, warped, projected)
+            return model._combined_data(x, self._free, mass, exact, warped + damping, projected,
+                                        volumetric_coef=c_k, friction=True)
+        pat, data, inverted = model._combined_data(x, self._free, mass, exact, warped, projected,
+                                                   volumetric_coef=c_k, friction=True)
         if damping:
             _, extra, more = model._combined_data(self.x, self._free, 0.0, 0.0, damping)
             data += extra
@@ -341,9 +343,16 @@ class _ImplicitScheme(abc.ABC):
                 raise SimulationDiverged(f"{self._name}: {inverted} inverted element(s) at "
                                          f"t = {self.time:.6g} s")
         self._timers[0] += time.perf_counter() - t0
-        if self._lu is None or self._lu_dt != dt or self.full_newton:
-            self._timed_factorize(self.x, dt)
-        dx, iterations, increment = self._newton(dt, target, load)
+        contact = model.contact
+        if contact is not None:
+            contact.begin_step(self.x, dt)
+        try:
+            if self._lu is None or self._lu_dt != dt or self.full_newton:
+                self._timed_factorize(self.x, dt)
+            dx, iterations, increment = self._newton(dt, target, load)
+        finally:
+            if contact is not None:
+                contact.end_step()
         v_new = self._velocity(dx, dt)
         a_new = self._acceleration(dx, v_new, dt)
         if not (np.isfinite(dx).all() and np.isfinite(v_new).all()):
@@ -380,7 +389,7 @@ class _ImplicitScheme(abc.ABC):
         # once per step: within a step they change by far less than the iteration tolerates.
         refresh = rotate and self._node_rot is None
         _, inverted = model._forces(self.x + dx, v_new, model.rayleigh_stiffness, forces,
-                                    self._rot, self._rot_now if refresh else None)
+                                    self._rot, self._rot_now if refresh else None, True)
         t1 = time.perf_counter()
         self._timers[0] += t1 - t0
         if inverted:

@@ -26,11 +26,15 @@ import scipy.sparse as sp
 
 from .._validation import as_array, as_vector, check_nonnegative, check_positive
 from ..errors import ParameterError, ParameterTypeError, ShapeError, SimulationDiverged
-from . import kernels
+from . import kernels, nodal_pressure
 from .materials import Corotational, Material
 from .mesh import TetMesh
 
-__all__ = ["FemModel", "DEFAULT_DENSITY_KG_MM3"]
+__all__ = ["FemModel", "DEFAULT_DENSITY_KG_MM3", "FORMULATIONS"]
+
+#: Element formulations: "standard" (one volume ratio per element) or "nodal-pressure" (the
+#: volumetric energy at the nodes, :mod:`softtripod.fem.nodal_pressure`: no volumetric locking).
+FORMULATIONS = ("standard", "nodal-pressure")
 
 #: Density that gives the tripod's silicone part (about 22 400 mm^3) its 32 g, kg/mm^3.
 DEFAULT_DENSITY_KG_MM3 = 0.032 / 22400.0
@@ -39,18 +43,36 @@ DEFAULT_DENSITY_KG_MM3 = 0.032 / 22400.0
 class _Pattern:
     """CSR sparsity of the tangent restricted to a set of DOFs, with each element entry's slot."""
 
-    def __init__(self, tets: np.ndarray, dofs: np.ndarray, n_total: int) -> None:
+    def __init__(self, tets: np.ndarray, dofs: np.ndarray, n_total: int,
+                 extended: bool = False) -> None:
         local = np.full(n_total, -1, dtype=np.int64)
         local[dofs] = np.arange(dofs.size)
         elem = (3 * tets[:, :, None] + np.arange(3)).reshape(-1, 12)
         lrow = np.ascontiguousarray(local[elem])
         n = dofs.size
-        rows = np.broadcast_to(lrow[:, :, None], (tets.shape[0], 12, 12))
-        cols = np.broadcast_to(lrow[:, None, :], (tets.shape[0], 12, 12))
-        valid = (rows >= 0) & (cols >= 0)
-        # scipy's COO -> CSR conversion merges duplicates and sorts columns in compiled code.
-        shape = sp.csr_matrix((np.ones(int(valid.sum()), dtype=np.int8),
-                               (rows[valid], cols[valid])), shape=(n, n))
+        if extended:
+            # Nodes two edges apart are coupled (the nodal-pressure tangent): the node graph
+            # squared, expanded to 3 x 3 blocks and restricted to the DOFs.
+            n_nodes = n_total // 3
+            pairs = np.repeat(tets, 4, axis=1), np.tile(tets, (1, 4))
+            graph = sp.csr_matrix((np.ones(pairs[0].size), (pairs[0].ravel(), pairs[1].ravel())),
+                                  shape=(n_nodes, n_nodes))
+            graph = (graph @ graph).tocoo()
+            rows = (3 * graph.row[:, None, None] + np.arange(3)[None, :, None]
+                    + np.zeros(3, dtype=np.int64)[None, None, :]).ravel()
+            cols = (3 * graph.col[:, None, None] + np.zeros(3, dtype=np.int64)[None, :, None]
+                    + np.arange(3)[None, None, :]).ravel()
+            rows, cols = local[rows], local[cols]
+            keep = (rows >= 0) & (cols >= 0)
+            shape = sp.csr_matrix((np.ones(int(keep.sum()), dtype=np.int8),
+                                   (rows[keep], cols[keep])), shape=(n, n))
+        else:
+            rows = np.broadcast_to(lrow[:, :, None], (tets.shape[0], 12, 12))
+            cols = np.broadcast_to(lrow[:, None, :], (tets.shape[0], 12, 12))
+            valid = (rows >= 0) & (cols >= 0)
+            # scipy's COO -> CSR conversion merges duplicates and sorts columns in compiled code.
+            shape = sp.csr_matrix((np.ones(int(valid.sum()), dtype=np.int8),
+                                   (rows[valid], cols[valid])), shape=(n, n))
         shape.sum_duplicates()
         shape.sort_indices()
         self.size = n
@@ -65,6 +87,8 @@ class _Pattern:
         diag[for_rows[hit]] = np.flatnonzero(hit)
         self.diagonal = diag
         self.local = local
+        self.pair_slots = None  # the nodal-pressure patches' slots, filled on first use
+        self.contact_slots = None  # the contact points' slots, filled on first use
 
     def matrix(self, data: np.ndarray) -> sp.csr_matrix:
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
@@ -90,6 +114,12 @@ class FemModel:
         Gravity acceleration, mm/s^2. Default (0, -9810, 0) (y up).
     lumped_mass : bool, optional
         Row-sum lumped (diagonal) mass if True (default), else the consistent mass matrix.
+    formulation : {"standard", "nodal-pressure"}, optional
+        "standard" (default): the law's energy per element. "nodal-pressure": the lambda part of
+        the law moves to the nodes as lambda_a/2 (ln J_a)^2 (average nodal pressure tetrahedra,
+        :mod:`softtripod.fem.nodal_pressure`), for nearly incompressible materials (nu -> 0.5)
+        without volumetric locking. The stiffness-proportional damping then acts on the shear
+        part only (its K_w takes lambda = 0).
 
     Raises
     ------
@@ -100,8 +130,16 @@ class FemModel:
     def __init__(self, mesh: TetMesh, material: Material | None = None,
                  density_kg_mm3: float | np.ndarray = DEFAULT_DENSITY_KG_MM3,
                  rayleigh_mass: float = 0.0, rayleigh_stiffness: float = 0.01,
-                 gravity_mm_s2=(0.0, -9810.0, 0.0), lumped_mass: bool = True) -> None:
+                 gravity_mm_s2=(0.0, -9810.0, 0.0), lumped_mass: bool = True,
+                 formulation: str = "standard") -> None:
         owner = "FemModel"
+        if formulation not in FORMULATIONS:
+            raise ParameterError(f"The 'formulation' parameter of {owner} must be one of "
+                                 f"{', '.join(map(repr, FORMULATIONS))}; got {formulation!r}")
+        self.formulation = formulation
+        #: Optional contact (an object with ``add_forces`` and ``add_tangent``, e.g.
+        #: :class:`softtripod.fem.penalty.PenaltyContact`); None: no contact.
+        self.contact = None
         if not isinstance(mesh, TetMesh):
             raise ParameterTypeError(f"The 'mesh' parameter of {owner} must be a TetMesh; "
                                      f"got {type(mesh).__name__}")
@@ -144,6 +182,52 @@ class FemModel:
         self._added = np.zeros(mesh.n_nodes)
         self._patterns: dict[bytes, _Pattern] = {}
         self._mass_cache: dict[bytes, np.ndarray] = {}
+        self._nodal = formulation == "nodal-pressure"
+        if self._nodal:
+            self._setup_nodal_pressure()
+
+    def _setup_nodal_pressure(self) -> None:
+        """Node volumes, nodal lambda and the node-patch topology of the nodal-pressure terms."""
+        tets, n = self._tets, self.mesh.n_nodes
+        quarter = np.repeat(self._vol / 4.0, 4)
+        self._node_vol0 = np.bincount(tets.ravel(), weights=quarter, minlength=n)
+        self._node_lam = (np.bincount(tets.ravel(), weights=quarter * np.repeat(self._lam, 4),
+                                      minlength=n) / self._node_vol0)
+        self._lam_element = self._lam
+        self._lam = np.zeros_like(self._lam)  # the element kernels keep the shear part only
+        owner_nodes = tets.ravel()
+        order = np.argsort(owner_nodes, kind="stable")
+        self._ne_ptr = np.concatenate([[0], np.cumsum(np.bincount(owner_nodes, minlength=n))])
+        self._ne_elems = np.ascontiguousarray(order // 4)
+        patch_ptr = [0]
+        patch_nodes = []
+        patch_pos = np.empty((order.size, 4), dtype=np.int64)
+        for a in range(n):
+            elems = self._ne_elems[self._ne_ptr[a]:self._ne_ptr[a + 1]]
+            nodes = np.unique(tets[elems])
+            patch_nodes.append(nodes)
+            patch_ptr.append(patch_ptr[-1] + nodes.size)
+            patch_pos[self._ne_ptr[a]:self._ne_ptr[a + 1]] = np.searchsorted(nodes, tets[elems])
+        self._patch_ptr = np.asarray(patch_ptr, dtype=np.int64)
+        self._patch_nodes = np.concatenate(patch_nodes).astype(np.int64)
+        self._patch_pos = patch_pos
+        sizes = np.diff(self._patch_ptr)
+        self._pair_ptr = np.concatenate([[0], np.cumsum(9 * sizes * sizes)]).astype(np.int64)
+        self._jac = np.empty(n)
+        self._pressure = np.empty(n)
+        self._curvature = np.empty(n)
+
+    def nodal_volume_ratios(self, x) -> np.ndarray:
+        """Volume ratio J_a = v_a / V_a of every node's share of its elements at x (N,).
+
+        v_a = sum over the elements around node a of a quarter of their volume (mm^3) at x, V_a
+        the same at rest; the quantity the nodal-pressure formulation keeps near 1.
+        """
+        x = self._check_positions(x, owner="FemModel.nodal_volume_ratios")
+        quarter = np.repeat(self.mesh.volumes(x) / 4.0, 4)
+        rest = np.bincount(self._tets.ravel(), weights=np.repeat(self._vol / 4.0, 4),
+                           minlength=self.n_nodes)
+        return np.bincount(self._tets.ravel(), weights=quarter, minlength=self.n_nodes) / rest
 
     # ------------------------------------------------------------------ sizes and masses
     @property
@@ -217,23 +301,39 @@ class FemModel:
 
     def _forces(self, x: np.ndarray, v: np.ndarray | None, beta: float, out: np.ndarray,
                 rotations: np.ndarray | None = None,
-                rotations_out: np.ndarray | None = None) -> tuple[float, int]:
-        """out += f_int(x) + beta K_w v (K_w from ``rotations``, default those at x).
+                rotations_out: np.ndarray | None = None,
+                friction: bool = False) -> tuple[float, int]:
+        """out += f_int(x) + beta K_w v (K_w from ``rotations``, default those at x) + contact.
 
-        ``rotations_out`` (M, 3, 3) receives the element rotations at x if given.
-        Returns (energy uJ, inverted count). No validation.
+        ``rotations_out`` (M, 3, 3) receives the element rotations at x if given. With a
+        :attr:`contact`, its penalty forces (and their energy) are added, and its friction when
+        ``friction`` (the integrators, inside a time step). Returns (energy uJ, inverted count).
+        No validation.
         """
         rot_out = self._no_rotations if rotations_out is None else rotations_out
         if v is None or beta == 0.0:
-            return kernels.element_forces(self._law, x, x, 0.0, self._no_rotations, self._tets,
-                                          self._grads, self._vol, self._mu, self._lam, out,
-                                          rot_out)
-        if rotations is None:
-            rotations, inverted = self._rotations(x)
-            if inverted:
-                return 0.0, inverted
-        return kernels.element_forces(self._law, x, v, beta, rotations, self._tets, self._grads,
-                                      self._vol, self._mu, self._lam, out, rot_out)
+            energy, inverted = kernels.element_forces(self._law, x, x, 0.0, self._no_rotations,
+                                                      self._tets, self._grads, self._vol,
+                                                      self._mu, self._lam, out, rot_out)
+        else:
+            if rotations is None:
+                rotations, inverted = self._rotations(x)
+                if inverted:
+                    return 0.0, inverted
+            energy, inverted = kernels.element_forces(self._law, x, v, beta, rotations,
+                                                      self._tets, self._grads, self._vol,
+                                                      self._mu, self._lam, out, rot_out)
+        if self._nodal and not inverted:
+            extra, inverted = nodal_pressure.nodal_pressures(
+                x, self._tets, self._grads, self._vol, self._node_vol0, self._node_lam,
+                self._jac, self._pressure, self._curvature)
+            if not inverted:
+                inverted = nodal_pressure.volumetric_forces(x, self._tets, self._grads, self._vol,
+                                                            self._pressure, out)
+            energy += extra
+        if self.contact is not None and not inverted:
+            energy += self.contact.add_forces(x, out, friction)
+        return energy, inverted
 
     def _node_rotations(self, rot_now: np.ndarray, rot_ref: np.ndarray) -> np.ndarray:
         """Per-node rotations (N, 3, 3) from element rotations at a reference to those now."""
@@ -300,6 +400,8 @@ class FemModel:
         """K(x) v without assembling K (mN for v in mm), shape (N, 3)."""
         x = self._check_positions(x, owner="FemModel.stiffness_times")
         v = self._check_positions(v, "v", owner="FemModel.stiffness_times")
+        if self._nodal or self.contact is not None:
+            return (self.tangent_stiffness(x) @ v.reshape(-1)).reshape(-1, 3)
         out = np.zeros((self.n_nodes, 3))
         inverted = kernels.element_stiffness_action(self._law, x, v, self._tets, self._grads,
                                                     self._vol, self._mu, self._lam, out)
@@ -310,7 +412,7 @@ class FemModel:
         key = dofs.tobytes()
         pat = self._patterns.get(key)
         if pat is None:
-            pat = _Pattern(self._tets, dofs, self.n_dofs)
+            pat = _Pattern(self._tets, dofs, self.n_dofs, extended=self._nodal)
             self._patterns[key] = pat
         return pat
 
@@ -333,10 +435,14 @@ class FemModel:
 
     def _combined_data(self, x: np.ndarray, dofs: np.ndarray, mass_coef: float,
                        stiffness_coef: float, warped_coef: float = 0.0,
-                       projected_coef: float = 0.0) -> tuple[_Pattern, np.ndarray, int]:
+                       projected_coef: float = 0.0, volumetric_coef: float | None = None,
+                       friction: bool = False) -> tuple[_Pattern, np.ndarray, int]:
         """CSR data of mass_coef M + stiffness_coef K + warped_coef K_w + projected_coef K_p.
 
-        All stiffnesses at x, restricted to ``dofs``. Returns (pattern, data, inverted count);
+        All stiffnesses at x, restricted to ``dofs``. With the nodal-pressure formulation or a
+        contact, their tangents are added with ``volumetric_coef`` (default stiffness_coef +
+        projected_coef; exact with the stiffness part, positive semi-definite otherwise; the
+        contact's friction part when ``friction``). Returns (pattern, data, inverted count);
         no validation.
         """
         pat = self._pattern(dofs)
@@ -353,7 +459,33 @@ class FemModel:
         if stiffness_coef:
             inverted = kernels.element_tangents(self._law, x, self._tets, self._grads, self._vol,
                                                 self._mu, self._lam, pat.slots, stiffness_coef, data)
+        if volumetric_coef is None:
+            volumetric_coef = stiffness_coef + projected_coef
+        if volumetric_coef and not inverted:
+            if self._nodal:
+                inverted = self._add_volumetric_tangent(x, pat, volumetric_coef, data,
+                                                        exact=bool(stiffness_coef))
+            if self.contact is not None and not inverted:
+                self.contact.add_tangent(x, pat, volumetric_coef, data, friction)
         return pat, data, inverted
+
+    def _add_volumetric_tangent(self, x, pat: _Pattern, scale: float, data: np.ndarray,
+                                exact: bool) -> int:
+        """data += scale x the nodal-pressure tangent (exact, or its PSD part); inverted count."""
+        _, inverted = nodal_pressure.nodal_pressures(
+            x, self._tets, self._grads, self._vol, self._node_vol0, self._node_lam, self._jac,
+            self._pressure, self._curvature)
+        if inverted:
+            return inverted
+        if pat.pair_slots is None:
+            pat.pair_slots = np.empty(int(self._pair_ptr[-1]), dtype=np.int64)
+            nodal_pressure.pair_slot_table(self._patch_ptr, self._patch_nodes, self._pair_ptr,
+                                           pat.local, pat.indptr.astype(np.int64),
+                                           pat.indices.astype(np.int64), pat.pair_slots)
+        return nodal_pressure.volumetric_tangent(
+            x, self._tets, self._grads, self._vol, self._pressure, self._curvature, exact,
+            pat.slots, self._ne_ptr, self._ne_elems, self._patch_ptr, self._patch_pos,
+            self._pair_ptr, pat.pair_slots, scale, data)
 
     def tangent_stiffness(self, x) -> sp.csr_matrix:
         """Tangent stiffness K(x) = d f_int / d x, mN/mm, scipy CSR (3N, 3N), symmetric.

@@ -51,6 +51,16 @@ from .tripod import CONTINUATION_RAD, Tripod, continuation
 __all__ = ["ReductionSettings", "ReducedTripodModel", "pod_basis", "enrich_basis", "ecsw_weights",
            "REDUCTION_FORMAT"]
 
+
+def _require_standard(tripod) -> None:
+    """The reduced kernels share the standard element loop: no nodal pressure, no contact."""
+    if getattr(tripod, "formulation", "standard") != "standard" or getattr(tripod, "contact",
+                                                                         False):
+        raise ConfigError("The reduced model supports the standard formulation without contact "
+                          "only (the full FEM plant has formulation = 'nodal-pressure' and "
+                          "contact = true)")
+
+
 #: Version of the reduced model's file format and training (part of the cache key).
 REDUCTION_FORMAT = 2
 #: Singular value below which a perturbation direction missing from the POD basis is dropped.
@@ -262,6 +272,7 @@ class ReducedTripodModel:
         self.free_nodes = np.flatnonzero(tripod.free_mask)
         self._free_index = np.full(tripod.n_nodes, -1, dtype=np.int64)
         self._free_index[self.free_nodes] = np.arange(self.free_nodes.size)
+        _require_standard(tripod)
         self._model = tripod.build_model()
         self._setup_online()
         self.q_rest = (self.static_solve(np.zeros(3), np.zeros(self.r)) if q_rest is None
@@ -494,6 +505,7 @@ class ReducedTripodModel:
         t_pod = time.perf_counter() - tic
         tell("ECSW")
         tic = time.perf_counter()
+        _require_standard(tripod)
         model = tripod.build_model()
         free_index = np.full(tripod.n_nodes, -1, dtype=np.int64)
         free_index[free] = np.arange(free.size)

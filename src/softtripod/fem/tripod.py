@@ -167,14 +167,35 @@ class Tripod:
         Rayleigh damping coefficient on the stiffness matrix, s (SOFA used 0.005-0.05).
     mesh : TripodMesh, optional
         A mesh to use instead of ``mesh_tripod(level, geometry)``.
+    formulation : str
+        "standard" (default: one volume ratio per element) or "nodal-pressure" (the volumetric
+        energy at the nodes, for nu near 0.5 without locking; :mod:`softtripod.fem.nodal_pressure`).
+    contact : bool
+        Penalty contact with friction against the servo bodies, arms, jaws and base
+        (:mod:`softtripod.fem.penalty`; default False: the silicone passes through them).
+    contact_stiffness_mN_mm : float
+        Penalty stiffness per contact point, mN/mm.
+    friction : float
+        Coulomb friction coefficient silicone / printed parts (>= 0).
     """
 
     def __init__(self, geometry: TripodGeometry | None = None, level: str = "coarse",
                  young_kPa: float = 250.0, poisson: float = 0.45, mass_kg: float = 0.032,
                  law: str = "neo-hookean", top_piece_young_kPa: float = 2.5e4,
                  rayleigh_mass: float = 0.0, rayleigh_stiffness: float = 0.01,
-                 mesh: TripodMesh | None = None):
+                 mesh: TripodMesh | None = None, formulation: str = "standard",
+                 contact: bool = False, contact_stiffness_mN_mm: float = 2000.0,
+                 friction: float = 0.5):
+        from .model import FORMULATIONS
         owner = "Tripod"
+        if formulation not in FORMULATIONS:
+            raise ConfigError(f"The 'formulation' parameter of {owner} must be one of "
+                              f"{', '.join(map(repr, FORMULATIONS))}; got {formulation!r}")
+        self.formulation = formulation
+        self.contact = bool(contact)
+        self.contact_stiffness_mN_mm = check_positive(contact_stiffness_mN_mm,
+                                                      "contact_stiffness_mN_mm", owner)
+        self.friction = check_nonnegative(friction, "friction", owner)
         self.geometry = TripodGeometry() if geometry is None else geometry
         if level not in MESH_LEVELS:
             raise ConfigError(f"The 'level' parameter of {owner} must be one of "
@@ -240,8 +261,11 @@ class Tripod:
 
     def material_key(self) -> dict:
         """The parameters the static poses depend on, as a plain dict (keys the pose cache)."""
-        return {"law": self.law, "young_kPa": self.young_kPa, "poisson": self.poisson,
-                "mass_kg": self.mass_kg, "top_piece_young_kPa": self.top_piece_young_kPa}
+        key = {"law": self.law, "young_kPa": self.young_kPa, "poisson": self.poisson,
+               "mass_kg": self.mass_kg, "top_piece_young_kPa": self.top_piece_young_kPa}
+        if self.formulation != "standard":  # the default's key (and cached poses) unchanged
+            key["formulation"] = self.formulation
+        return key
 
     def assembled_pose(self, use_cache: bool = True) -> np.ndarray:
         """Node positions (N, 3), mm, of the assembled kit at rest (u = 0), under gravity; cached.
@@ -263,15 +287,27 @@ class Tripod:
         """Uniform density giving ``mass_kg`` over the mesh volume, kg/mm^3."""
         return self.mass_kg / float(self.mesh.volumes().sum())
 
-    def build_model(self):
-        """A fresh :class:`softtripod.fem.model.FemModel` of the tripod (gravity -9810 mm/s^2 on y)."""
+    def build_model(self, contact: bool | None = None):
+        """A fresh :class:`softtripod.fem.model.FemModel` of the tripod (gravity -9810 mm/s^2 on y).
+
+        Parameters
+        ----------
+        contact : bool, optional
+            Attach the kit's contact (:class:`softtripod.fem.penalty.TripodContact`, at the rest
+            angles); default the tripod's :attr:`contact`.
+        """
         from .materials import Corotational, NeoHookean
         from .model import FemModel
         law = Corotational if self.law == "corotational" else NeoHookean
         material = law(young_kPa=self.element_young_kPa(), poisson=self.poisson)
-        return FemModel(self.mesh.tet_mesh(), material, self.density_kg_mm3,
-                        rayleigh_mass=self.rayleigh_mass,
-                        rayleigh_stiffness=self.rayleigh_stiffness)
+        model = FemModel(self.mesh.tet_mesh(), material, self.density_kg_mm3,
+                         rayleigh_mass=self.rayleigh_mass,
+                         rayleigh_stiffness=self.rayleigh_stiffness,
+                         formulation=self.formulation)
+        if self.contact if contact is None else contact:
+            from .penalty import TripodContact
+            model.contact = TripodContact(self, self.contact_stiffness_mN_mm, self.friction)
+        return model
 
     # --- actuation ----------------------------------------------------------------------------
     def _angles(self, u) -> np.ndarray:
@@ -346,7 +382,13 @@ class Tripod:
         x = self.assembled_pose()
         if model is None:
             model = self.build_model()
+            if model.contact is not None:  # the assembly ran without contact
+                model.contact.set_angles(np.zeros(3))
+                x = static_equilibrium(model, self.fixed_nodes, self.fixed_positions(np.zeros(3)),
+                                       x0=x)
         else:
+            if model.contact is not None:
+                model.contact.set_angles(np.zeros(3))
             x = static_equilibrium(model, self.fixed_nodes, self.fixed_positions(np.zeros(3)), x0=x)
         return self.continue_pose(model, np.zeros(3), x, u, increment)
 
@@ -374,10 +416,13 @@ class Tripod:
             Newton found no equilibrium at some increment, even halved 6 times.
         """
         from .integrators import static_equilibrium
-        return continuation(
-            lambda u, start: static_equilibrium(model, self.fixed_nodes, self.fixed_positions(u),
-                                                x0=start),
-            self._angles(u_from), self._angles(u_to), x, increment_rad)
+
+        def solve(u, start):
+            if model.contact is not None:
+                model.contact.set_angles(u)
+            return static_equilibrium(model, self.fixed_nodes, self.fixed_positions(u), x0=start)
+
+        return continuation(solve, self._angles(u_from), self._angles(u_to), x, increment_rad)
 
     # --- output -------------------------------------------------------------------------------
     def markers(self, x) -> np.ndarray:

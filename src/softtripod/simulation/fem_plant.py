@@ -84,6 +84,18 @@ class FemPlantConfig:
         to 0.06 mm in a 15 deg servo step, see :mod:`softtripod.fem.tripod`).
     newton_tol_mm : float
         Newton's stopping tolerance on the largest nodal increment, mm (1e-4).
+    formulation : str
+        "standard" (default: one volume ratio per element; with nu = 0.45 the folds lose about
+        a fifth of their volume at rest) or "nodal-pressure" (average nodal pressure tetrahedra:
+        the volumetric energy at the nodes, for nu up to 0.4999 without volumetric locking;
+        full FEM only, the reduced plant keeps the standard elements; docs/fem.md).
+    contact : bool
+        Penalty contact with regularised Coulomb friction between the silicone and the servo
+        bodies, arms, clamp jaws and base (default False: the silicone passes through them).
+    contact_stiffness_mN_mm : float
+        Penalty stiffness per contact point of the silicone's surface, mN/mm (2000).
+    friction : float
+        Coulomb friction coefficient against the rigid parts (0.5).
     """
 
     mesh: Literal["coarse", "medium", "fine"] = "coarse"
@@ -97,11 +109,25 @@ class FemPlantConfig:
     internal_dt_s: float = DEFAULT_INTERNAL_DT_S
     top_piece_young_kPa: float = 2.5e4
     newton_tol_mm: float = DEFAULT_NEWTON_TOL_MM
+    formulation: Literal["standard", "nodal-pressure"] = "standard"
+    contact: bool = False
+    contact_stiffness_mN_mm: float = 2000.0
+    friction: float = 0.5
 
     def __post_init__(self):
         owner = "FemPlantConfig"
+        if self.formulation not in ("standard", "nodal-pressure"):
+            raise ParameterError(f"The 'formulation' parameter of {owner} must be 'standard' or "
+                                 f"'nodal-pressure'; got {self.formulation!r}")
+        if not isinstance(self.contact, bool):
+            raise ParameterError(f"The 'contact' parameter of {owner} must be true or false; "
+                                 f"got {self.contact!r}")
+        value = self.friction
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ParameterError(f"The 'friction' parameter of {owner} must be >= 0; "
+                                 f"got {value!r}")
         for name in ("young_kPa", "mass_kg", "internal_dt_s", "top_piece_young_kPa",
-                     "newton_tol_mm"):
+                     "newton_tol_mm", "contact_stiffness_mN_mm"):
             check_positive(getattr(self, name), name, owner)
         for name in ("damping", "mass_damping"):
             value = getattr(self, name)
@@ -118,10 +144,13 @@ class FemPlantConfig:
 
 @functools.lru_cache(maxsize=8)
 def _cached_tripod(mesh: str, young_kPa: float, poisson: float, mass_kg: float, law: str,
-                   top_piece_young_kPa: float, mass_damping: float, damping: float) -> Tripod:
+                   top_piece_young_kPa: float, mass_damping: float, damping: float,
+                   formulation: str = "standard", contact: bool = False,
+                   contact_stiffness_mN_mm: float = 2000.0, friction: float = 0.5) -> Tripod:
     return Tripod(level=mesh, young_kPa=young_kPa, poisson=poisson, mass_kg=mass_kg, law=law,
                   top_piece_young_kPa=top_piece_young_kPa, rayleigh_mass=mass_damping,
-                  rayleigh_stiffness=damping)
+                  rayleigh_stiffness=damping, formulation=formulation, contact=contact,
+                  contact_stiffness_mN_mm=contact_stiffness_mN_mm, friction=friction)
 
 
 def shared_tripod(config: FemPlantConfig) -> Tripod:
@@ -138,7 +167,9 @@ def shared_tripod(config: FemPlantConfig) -> Tripod:
     """
     return _cached_tripod(config.mesh, float(config.young_kPa), float(config.poisson),
                           float(config.mass_kg), config.law, float(config.top_piece_young_kPa),
-                          float(config.mass_damping), float(config.damping))
+                          float(config.mass_damping), float(config.damping),
+                          config.formulation, bool(config.contact),
+                          float(config.contact_stiffness_mN_mm), float(config.friction))
 
 
 def build_fem_plant(table: dict, disturbances=(), path: str = "plant") -> "FemTripodPlant":
@@ -344,7 +375,10 @@ class FemTripodPlant(_SubsteppingPlant):
             self._tripod = Tripod(level=c.mesh, young_kPa=c.young_kPa, poisson=c.poisson,
                                   mass_kg=c.mass_kg, law=c.law,
                                   top_piece_young_kPa=c.top_piece_young_kPa,
-                                  rayleigh_mass=c.mass_damping, rayleigh_stiffness=c.damping)
+                                  rayleigh_mass=c.mass_damping, rayleigh_stiffness=c.damping,
+                                  formulation=c.formulation, contact=c.contact,
+                                  contact_stiffness_mN_mm=c.contact_stiffness_mN_mm,
+                                  friction=c.friction)
         return self._tripod
 
     @property
@@ -416,6 +450,8 @@ class FemTripodPlant(_SubsteppingPlant):
         self._apply_masses(t + h)
         fixed = self.tripod.fixed_positions(u_to)
         force = self.tripod.push_force(self._pushes, t + h) if self._pushes else None
+        if self._model.contact is not None:
+            self._model.contact.set_angles(u_to, u_from)
         tac = _time.perf_counter()
         times["actuation"] += tac - tic
         try:
