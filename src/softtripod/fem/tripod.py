@@ -416,13 +416,45 @@ class Tripod:
             Newton found no equilibrium at some increment, even halved 6 times.
         """
         from .integrators import static_equilibrium
+        predict = model.formulation != "standard"
 
         def solve(u, start):
             if model.contact is not None:
                 model.contact.set_angles(u)
-            return static_equilibrium(model, self.fixed_nodes, self.fixed_positions(u), x0=start)
+            fixed = self.fixed_positions(u)
+            if predict:
+                start = self._linear_predictor(model, start, fixed)
+            return static_equilibrium(model, self.fixed_nodes, fixed, x0=start)
 
         return continuation(solve, self._angles(u_from), self._angles(u_to), x, increment_rad)
+
+    def _linear_predictor(self, model, x, fixed_positions) -> np.ndarray:
+        """x with the clamps at ``fixed_positions`` and the free nodes moved by the linear response.
+
+        dx_f = -K_ff^-1 K_fc dx_c with K the tangent at the equilibrium x. Newton from the bare
+        jump of the clamps starts with the elements next to them strained by the whole increment;
+        with a nearly incompressible law (lambda ~ 500 mu) that start cost 30 iterations with
+        line searches per increment, the predicted one a few.
+        """
+        import scipy.sparse.linalg as spla
+
+        from ..errors import SimulationDiverged
+        from .integrators import free_dofs
+        fixed = self.fixed_nodes
+        free = free_dofs(self.n_nodes, fixed)
+        dofs_c = (3 * fixed[:, None] + np.arange(3)).ravel()
+        dxc = (fixed_positions - x[fixed]).reshape(-1)
+        try:
+            K = model.tangent_stiffness(x).tocsc()
+            dxf = spla.splu(K[free][:, free]).solve(-(K[free][:, dofs_c] @ dxc))
+        except (RuntimeError, SimulationDiverged):  # singular or inverted: no guess
+            return x
+        guess = x.copy()
+        guess[fixed] = fixed_positions
+        guess.reshape(-1)[free] += dxf
+        if not np.isfinite(guess).all():
+            return x
+        return guess
 
     # --- output -------------------------------------------------------------------------------
     def markers(self, x) -> np.ndarray:
