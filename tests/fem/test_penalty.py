@@ -57,8 +57,9 @@ def test_static_friction_holds_and_creeps_at_the_regularised_rate():
         integ.step(1e-3)
     for _ in range(100):
         integ.step(1e-3, external_force=push)
-    assert contact.reaction[1] == pytest.approx(weight, rel=1e-3)
-    assert contact.reaction[0] == pytest.approx(-0.25 * weight, rel=1e-3)
+    # the undamped block rings on its penalty springs: the instantaneous reaction holds m a_y too
+    assert contact.reaction[1] == pytest.approx(weight, rel=0.01)
+    assert contact.reaction[0] == pytest.approx(-0.25 * weight, rel=0.01)
     creep = integ.v[:, 0].mean()
     assert creep == pytest.approx(DEFAULT_SLIP_VELOCITY_MM_S * 0.5 / np.sqrt(0.75), rel=0.02)
     assert not contact._in_step  # friction is off outside the step
@@ -87,3 +88,38 @@ def test_kit_with_contact_keeps_out_of_the_servo_parts_at_extreme_poses():
     x = tripod.static_pose(u)
     c = clearance(tripod, x, u)
     assert min(c.servo_body_mm, c.servo_arm_mm, c.clamp_jaws_mm, c.base_mm) > -0.5
+
+
+@pytest.mark.slow
+def test_nearly_incompressible_coarse_kit_rests_on_its_servos_at_the_lower_corner():
+    """Coarse mesh, nodal-pressure elements, nu = 0.499, all arms at the lower limit: without
+    contact the legs sink 0.40 mm into the mounting plates, with it at most 0.5 mm (0.09)."""
+    from softtripod.fem.contact import clearance
+    from softtripod.fem.tripod import Tripod
+    from softtripod.model.angles import U_MIN_RAD
+    u = np.full(3, U_MIN_RAD)
+    tripod = Tripod(level="coarse", poisson=0.499, formulation="nodal-pressure", contact=True)
+    x = tripod.static_pose(u)
+    c = clearance(tripod, x, u)
+    assert min(c.servo_body_mm, c.servo_arm_mm, c.clamp_jaws_mm, c.base_mm) > -0.5
+    assert c.servo_body_mm < 0.5  # it does rest on them
+
+
+def test_sliding_friction_is_coulomb():
+    """Pushed with 1.5 mu N (below tipping), the block slides at (F - mu N) / m."""
+    mesh, model, contact = _block_on_plane((2, 1, 2), friction=0.5)
+    mass = model.total_mass()
+    weight = mass * 9810.0
+    top = np.flatnonzero(mesh.nodes[:, 1] > 5.0 - 1e-9)
+    push = np.zeros((mesh.n_nodes, 3))
+    push[top, 0] = 0.75 * weight / top.size
+    integ = ImplicitEuler(model, [])
+    integ.reset(mesh.nodes.copy())
+    for _ in range(50):
+        integ.step(1e-3)
+    v0 = integ.v[:, 0].mean()
+    for _ in range(100):
+        integ.step(1e-3, external_force=push)
+    acceleration = (integ.v[:, 0].mean() - v0) / 0.1
+    assert contact.reaction[0] == pytest.approx(-0.5 * contact.reaction[1], rel=0.01)
+    assert acceleration == pytest.approx(0.25 * weight / mass, rel=0.02)

@@ -21,7 +21,9 @@ relative to the box since the start of the step (in the box's frames at the star
 end, so a turning arm drags what touches it), s_t its part along the face and dt the step,
 f_t = -mu |f_n| s_t / sqrt(|s_t|^2 + (eps dt)^2): Coulomb's mu |f_n| once the slip speed
 exceeds eps (mm/s), viscous below it (a sticking point creeps at speeds << eps). The Newton
-matrix takes mu |f_n| / sqrt(|s_t|^2 + (eps dt)^2) (I - n n^T), its positive part.
+matrix takes its derivative in the slip, mu |f_n| / r (P_t - s_t s_t^T / r^2) with
+r^2 = |s_t|^2 + (eps dt)^2 and P_t the projection on the face (symmetric, positive
+semi-definite; the dependence on f_n, unsymmetric, is left out).
 
 Units: mm, s, mN (stiffness mN/mm per point).
 """
@@ -147,6 +149,8 @@ def contact_tangent(x, pnodes, pweights, origins, axes, lo, hi, k, mu_f, frictio
     local = np.empty(3)
     n = np.empty(3)
     K = np.empty((3, 3))
+    ws = np.zeros(3)
+    inv_r2 = 0.0
     for i in range(n_points):
         for a in range(3):
             p[a] = (pweights[i, 0] * x[pnodes[i, 0], a] + pweights[i, 1] * x[pnodes[i, 1], a]
@@ -168,10 +172,19 @@ def contact_tangent(x, pnodes, pweights, origins, axes, lo, hi, k, mu_f, frictio
                 w0 -= sn * n[0]
                 w1 -= sn * n[1]
                 w2 -= sn * n[2]
-                ct = mu_f * fn / np.sqrt(w0 * w0 + w1 * w1 + w2 * w2 + slip_eps * slip_eps)
+                r2 = w0 * w0 + w1 * w1 + w2 * w2 + slip_eps * slip_eps
+                ct = mu_f * fn / np.sqrt(r2)
+                ws[0] = w0
+                ws[1] = w1
+                ws[2] = w2
+                inv_r2 = 1.0 / r2
             for a in range(3):
                 for c in range(3):
+                    # d f_t / d s = mu f_n / r (P_t - s_t s_t^T / r^2), r^2 = |s_t|^2 + eps^2:
+                    # stiff across the slip, soft along it once sliding
                     K[a, c] = (kn - ct) * n[a] * n[c] + (ct if a == c else 0.0)
+                    if ct != 0.0:
+                        K[a, c] -= ct * ws[a] * ws[c] * inv_r2
             for j1 in range(3):
                 wa = pweights[i, j1]
                 if wa == 0.0:
