@@ -64,9 +64,11 @@ def assemble(tripod, model=None, increments: int = ASSEMBLY_INCREMENTS) -> np.nd
     zero = np.zeros(3)
     for j in range(1, int(increments) + 1):
         s = j / increments
+        fixed = tripod.fixed_positions(zero, assembly=s)
+        if model.formulation != "standard":  # see Tripod._linear_predictor
+            x = tripod._linear_predictor(model, x, fixed)
         try:
-            x = static_equilibrium(model, tripod.fixed_nodes,
-                                   tripod.fixed_positions(zero, assembly=s), x0=x, tol_mm=_TOL_MM)
+            x = static_equilibrium(model, tripod.fixed_nodes, fixed, x0=x, tol_mm=_TOL_MM)
         except SimulationDiverged as exc:
             raise SimulationDiverged(f"The assembly of the tripod failed at {s:.0%} of the way "
                                      f"to the working pose: {exc}") from exc
