@@ -2,6 +2,7 @@
 
     python benchmarks/bench_fem_tripod.py                 # speed, time split, memory
     python benchmarks/bench_fem_tripod.py --convergence   # the studies of docs/fem_convergence.md
+    python benchmarks/bench_fem_tripod.py --physics --levels coarse   # default vs nodal pressure, contact
 
 The static workspace of docs/fem.md is ``benchmarks/bench_fem_workspace.py``.
 
@@ -67,9 +68,13 @@ def _factor_bytes(integrator) -> int:
 
 
 def bench_speed(level: str, internal_dt_s: float, steps: int, repeats: int,
-                law: str = "neo-hookean") -> dict:
-    """Median wall time per 10 ms control step, the split of the time and memory figures."""
-    plant = FemTripodPlant(FemPlantConfig(mesh=level, internal_dt_s=internal_dt_s, law=law))
+                law: str = "neo-hookean", **physics) -> dict:
+    """Median wall time per 10 ms control step, the split of the time and memory figures.
+
+    ``physics``: further FemPlantConfig keys (formulation, poisson, contact).
+    """
+    plant = FemTripodPlant(FemPlantConfig(mesh=level, internal_dt_s=internal_dt_s, law=law,
+                                          **physics))
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     tracemalloc.start()
     plant.reset(_angles(0.0))
@@ -101,12 +106,38 @@ def bench_speed(level: str, internal_dt_s: float, steps: int, repeats: int,
         "level": level, "nodes": plant.mesh.n_nodes, "tets": plant.mesh.n_tets,
         "internal_dt_ms": internal_dt_s * 1e3,
         "median_ms": statistics.median(times) / 1e6, "p90_ms": float(np.percentile(times, 90)) / 1e6,
+        "mean_ms": float(np.mean(times)) / 1e6,
         "newton_per_internal_step": (s.newton_iterations - newton0) / max(s.steps - steps0, 1),
         "factorizations": s.factorizations - fact0, "internal_steps": s.steps - steps0,
         "halvings": plant.substep_halvings, "split_ms": per_step,
         "traced_peak_mb": peak / 1e6, "maxrss_growth_mb": (rss1 - rss0) / 1024.0,
         "lu_mb": lu_bytes / 1e6,
     }
+
+
+#: The opt-in physics compared by ``--physics`` (docs/fem.md), with the default first.
+PHYSICS_VARIANTS = (("standard, nu 0.45 (default)", {}),
+                    ("standard + contact", {"contact": True}),
+                    ("nodal pressure, nu 0.499", {"formulation": "nodal-pressure",
+                                                  "poisson": 0.499}),
+                    ("nodal pressure, nu 0.499 + contact", {"formulation": "nodal-pressure",
+                                                            "poisson": 0.499, "contact": True}))
+
+
+def run_physics(args) -> None:
+    """The default plant against the opt-in physics, side by side, 10 ms internal steps."""
+    print(f"FEM tripod plant, 10 ms control and internal steps, median of {args.repeats} x "
+          f"{args.steps} steps; ratio to the default physics of the same mesh, same run\n")
+    print(f"{'mesh':>7} {'physics':<36} {'ms/10ms':>8} {'p90':>7} {'mean':>7} {'ratio':>6} "
+          f"{'newton':>6} {'refac':>5}")
+    for level in args.levels:
+        base = None
+        for name, physics in PHYSICS_VARIANTS:
+            r = bench_speed(level, 0.01, args.steps, args.repeats, args.law, **physics)
+            base = r["median_ms"] if base is None else base
+            print(f"{level:>7} {name:<36} {r['median_ms']:>8.3f} {r['p90_ms']:>7.2f} "
+                  f"{r['mean_ms']:>7.2f} {r['median_ms'] / base:>6.2f} "
+                  f"{r['newton_per_internal_step']:>6.2f} {r['factorizations']:>5d}", flush=True)
 
 
 def run_speed(args) -> None:
@@ -248,9 +279,13 @@ def main(argv=None) -> int:
                         help="constitutive law (the plant's default is neo-hookean)")
     parser.add_argument("--steps", type=int, default=200, help="control steps per repetition")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--physics", action="store_true",
+                        help="the default plant against nodal-pressure elements and contact")
     args = parser.parse_args(argv)
     if args.convergence:
         run_convergence(args)
+    elif args.physics:
+        run_physics(args)
     else:
         run_speed(args)
     return 0

@@ -1,7 +1,8 @@
 """Clearance of the FEM tripod's silicone from the servo bodies, the servo arms and the base.
 
-The FEM has no contact: the silicone may pass through the rigid parts around it. This module
-measures how close it comes, so that the servo range can be limited to where it does not.
+Without contact (the default) the silicone may pass through the rigid parts around it. This
+module measures how close it comes, so that the servo range can be limited to where it does not;
+:mod:`softtripod.fem.penalty` turns the same boxes into contact forces (``contact = true``).
 
 **The rigid parts** (read from SOFA's tripod tutorial, ``examples/tutorials/Tripod/details`` of
 SofaDefrost/SoftRobots; boxes in each servo's own frame):
