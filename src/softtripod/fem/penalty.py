@@ -30,6 +30,8 @@ Units: mm, s, mN (stiffness mN/mm per point).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -55,8 +57,16 @@ def _penalty(g, k):
 
 
 @njit(cache=True, inline="always")
-def _penetration(p, o, A, lo, hi, b, local, n):
-    """Depth (> 0 inside) of point p in box b; fills its local coordinates and world normal."""
+def _penetration(p, o, A, lo, hi, b, local, n, spheres):
+    """Depth (> 0 inside) of point p in box b; fills its local coordinates and world normal.
+
+    ``spheres[b]`` = (centre, radius^2) of the box's bounding sphere, for a cheap rejection.
+    """
+    d0 = p[0] - spheres[b, 0]
+    d1 = p[1] - spheres[b, 1]
+    d2 = p[2] - spheres[b, 2]
+    if d0 * d0 + d1 * d1 + d2 * d2 > spheres[b, 3]:
+        return 0.0
     for a in range(3):
         local[a] = (A[b, 0, a] * (p[0] - o[b, 0]) + A[b, 1, a] * (p[1] - o[b, 1])
                     + A[b, 2, a] * (p[2] - o[b, 2]))
@@ -80,12 +90,13 @@ def _penetration(p, o, A, lo, hi, b, local, n):
 
 
 @njit(cache=True)
-def contact_forces(x, pnodes, pweights, origins, axes, lo, hi, k, mu_f, friction, start_local,
-                   start_axes, slip_eps, out, reaction):
+def contact_forces(x, pnodes, pweights, origins, axes, lo, hi, spheres, k, mu_f, friction,
+                   start_local, slip_eps, out, reaction):
     """out (N, 3) += contact forces; reaction (3,) = their sum; returns (energy uJ, max depth mm).
 
     ``friction``: add the regularised Coulomb force with the slip from ``start_local`` (P, B, 3),
-    the points' local coordinates at the start of the step, whose frames are ``start_axes``.
+    the points' local coordinates at the start of the step (in the boxes' frames then).
+    ``spheres`` (B, 4): each box's bounding sphere (centre, radius^2).
     """
     n_points = pnodes.shape[0]
     n_boxes = origins.shape[0]
@@ -101,7 +112,7 @@ def contact_forces(x, pnodes, pweights, origins, axes, lo, hi, k, mu_f, friction
             p[a] = (pweights[i, 0] * x[pnodes[i, 0], a] + pweights[i, 1] * x[pnodes[i, 1], a]
                     + pweights[i, 2] * x[pnodes[i, 2], a])
         for b in range(n_boxes):
-            g = _penetration(p, origins, axes, lo, hi, b, local, n)
+            g = _penetration(p, origins, axes, lo, hi, b, local, n, spheres)
             if g <= 0.0:
                 continue
             deepest = max(deepest, g)
@@ -140,8 +151,8 @@ def contact_forces(x, pnodes, pweights, origins, axes, lo, hi, k, mu_f, friction
 
 
 @njit(cache=True)
-def contact_tangent(x, pnodes, pweights, origins, axes, lo, hi, k, mu_f, friction, start_local,
-                    slip_eps, slots, scale, data):
+def contact_tangent(x, pnodes, pweights, origins, axes, lo, hi, spheres, k, mu_f, friction,
+                    start_local, slip_eps, slots, scale, data):
     """data (CSR) += scale sum (w_i w_j) (k n n^T [+ friction's positive part]) per point."""
     n_points = pnodes.shape[0]
     n_boxes = origins.shape[0]
@@ -156,7 +167,7 @@ def contact_tangent(x, pnodes, pweights, origins, axes, lo, hi, k, mu_f, frictio
             p[a] = (pweights[i, 0] * x[pnodes[i, 0], a] + pweights[i, 1] * x[pnodes[i, 1], a]
                     + pweights[i, 2] * x[pnodes[i, 2], a])
         for b in range(n_boxes):
-            g = _penetration(p, origins, axes, lo, hi, b, local, n)
+            g = _penetration(p, origins, axes, lo, hi, b, local, n, spheres)
             if g <= 0.0:
                 continue
             fn, _, kn = _penalty(g, k)
@@ -311,6 +322,9 @@ class PenaltyContact:
         if np.any(hi <= lo):
             raise ShapeError("set_boxes: every box needs lo < hi")
         self._boxes = (o, A, lo, hi)
+        centre = o + np.einsum("bij,bj->bi", A, 0.5 * (lo + hi))
+        radius2 = np.sum((0.5 * (hi - lo)) ** 2, axis=1) * (1.0 + 1e-9) + 1e-9
+        self._spheres = np.ascontiguousarray(np.column_stack([centre, radius2]))
         if start_origins is None:
             self._start_boxes = (o, A)
         else:
@@ -336,9 +350,9 @@ class PenaltyContact:
         """out (N, 3) += the contact's share of the internal force; returns its energy, uJ."""
         o, A, lo, hi = self._boxes
         energy, self.max_depth_mm = contact_forces(
-            x, self.point_nodes, self.point_weights, o, A, lo, hi, self.stiffness, self.friction,
-            bool(friction and self._in_step), self._start_local, A, self._slip_eps, out,
-            self.reaction)
+            x, self.point_nodes, self.point_weights, o, A, lo, hi, self._spheres, self.stiffness,
+            self.friction, bool(friction and self._in_step), self._start_local, self._slip_eps,
+            out, self.reaction)
         return energy
 
     def add_tangent(self, x: np.ndarray, pattern, scale: float, data: np.ndarray,
@@ -351,9 +365,10 @@ class PenaltyContact:
                              pattern.indptr.astype(np.int64), pattern.indices.astype(np.int64),
                              pattern.contact_slots)
         o, A, lo, hi = self._boxes
-        contact_tangent(x, self.point_nodes, self.point_weights, o, A, lo, hi, self.stiffness,
-                        self.friction, bool(friction and self._in_step), self._start_local,
-                        self._slip_eps, pattern.contact_slots, float(scale), data)
+        contact_tangent(x, self.point_nodes, self.point_weights, o, A, lo, hi, self._spheres,
+                        self.stiffness, self.friction, bool(friction and self._in_step),
+                        self._start_local, self._slip_eps, pattern.contact_slots, float(scale),
+                        data)
 
     def depths(self, x) -> np.ndarray:
         """Largest penetration (mm, >= 0) of every contact point into any box, shape (P,)."""
@@ -417,39 +432,61 @@ class TripodContact(PenaltyContact):
         pn, pw = surface_points(surface.faces, surface.nodes)
         super().__init__(pn, pw, stiffness_mN_mm, friction)
         self.tripod = tripod
-        self._angles = np.zeros(3)
+        self._setup_boxes()
         self.set_angles(np.zeros(3))
 
-    def _frames(self, u) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _setup_boxes(self) -> None:
+        """The boxes (fixed) and, per arm, the body frame and what turns the arm's frame."""
         from .contact import (BASE_TOP_Y_MM, CLAMP_JAWS_BOX_MM, SERVO_ARM_BOXES_MM,
                               SERVO_BODY_BOXES_MM, servo_frame)
         g = self.tripod.geometry
-        origins, axes, lo, hi = [], [], [], []
+        body_boxes = list(SERVO_BODY_BOXES_MM.values())
+        arm_boxes = list(SERVO_ARM_BOXES_MM.values()) + [CLAMP_JAWS_BOX_MM]
+        lo, hi, origins, axes = [], [], [], []
+        self._arm_rows, self._arm_K, self._arm_axes0 = [], [], []
         for k in range(3):
             body_o, body_a = servo_frame(g, k)
-            arm_o, arm_a = servo_frame(g, k, g.rest_angle_rad + float(u[k]))
-            for box in SERVO_BODY_BOXES_MM.values():
+            for box in body_boxes:
                 origins.append(body_o)
                 axes.append(body_a)
                 lo.append([b[0] for b in box])
                 hi.append([b[1] for b in box])
-            for box in list(SERVO_ARM_BOXES_MM.values()) + [CLAMP_JAWS_BOX_MM]:
-                origins.append(arm_o)
-                axes.append(arm_a)
+            start = len(origins)
+            for box in arm_boxes:
+                origins.append(body_o)  # the arm turns about the body frame's origin, on its x
+                axes.append(body_a)
                 lo.append([b[0] for b in box])
                 hi.append([b[1] for b in box])
+            self._arm_rows.append(slice(start, len(origins)))
+            a = g.tangential(k)
+            self._arm_K.append(np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]],
+                                         [-a[1], a[0], 0.0]]))
+            self._arm_axes0.append(body_a)
         origins.append(np.zeros(3))
         axes.append(np.eye(3))
         lo.append([-1e4, BASE_TOP_Y_MM - 100.0, -1e4])
         hi.append([1e4, BASE_TOP_Y_MM, 1e4])
-        return np.array(origins), np.array(axes), np.array(lo, float), np.array(hi, float)
+        self._origins = np.array(origins)
+        self._axes0 = np.array(axes)
+        self._lo = np.array(lo, float)
+        self._hi = np.array(hi, float)
+        self._rest = g.rest_angle_rad
+
+    def _axes(self, u) -> np.ndarray:
+        """Every box's axes at servo angles u (rad): the arms' turned about their servo axes."""
+        axes = self._axes0.copy()
+        for k in range(3):
+            angle = self._rest + float(u[k])
+            K = self._arm_K[k]
+            R = np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+            axes[self._arm_rows[k]] = R @ self._arm_axes0[k]
+        return axes
 
     def set_angles(self, u, u_start=None) -> None:
         """Place the arms at servo angles ``u`` (rad; friction's start frames at ``u_start``)."""
-        o, A, lo, hi = self._frames(u)
+        axes = self._axes(u)
         if u_start is None:
-            self.set_boxes(o, A, lo, hi)
+            self.set_boxes(self._origins, axes, self._lo, self._hi)
         else:
-            so, sA, _, _ = self._frames(u_start)
-            self.set_boxes(o, A, lo, hi, so, sA)
-        self._angles = np.array(u, float)
+            self.set_boxes(self._origins, axes, self._lo, self._hi, self._origins,
+                           self._axes(u_start))
