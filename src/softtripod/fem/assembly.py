@@ -57,14 +57,18 @@ def assemble(tripod, model=None, increments: int = ASSEMBLY_INCREMENTS) -> np.nd
     if not isinstance(increments, (int, np.integer)) or increments < 1:
         raise ConfigError(f"The 'increments' parameter of assemble must be an integer >= 1; "
                           f"got {increments!r}")
-    model = tripod.build_model() if model is None else model
+    # The assembly path moves the servo bodies too: it is solved without contact (at rest the
+    # silicone touches nothing; a contact model re-equilibrates there, Tripod.static_pose).
+    model = tripod.build_model(contact=False) if model is None else model
     x = tripod.rest_positions.copy()
     zero = np.zeros(3)
     for j in range(1, int(increments) + 1):
         s = j / increments
+        fixed = tripod.fixed_positions(zero, assembly=s)
+        if model.formulation != "standard":  # see Tripod._linear_predictor
+            x = tripod._linear_predictor(model, x, fixed)
         try:
-            x = static_equilibrium(model, tripod.fixed_nodes,
-                                   tripod.fixed_positions(zero, assembly=s), x0=x, tol_mm=_TOL_MM)
+            x = static_equilibrium(model, tripod.fixed_nodes, fixed, x0=x, tol_mm=_TOL_MM)
         except SimulationDiverged as exc:
             raise SimulationDiverged(f"The assembly of the tripod failed at {s:.0%} of the way "
                                      f"to the working pose: {exc}") from exc
