@@ -66,6 +66,7 @@ def test_no_bare_builtin_raise_in_src():
     assert not offenders, "raise a softtripod.errors class instead:\n" + "\n".join(offenders)
 
 
+@pytest.mark.docs_check
 @pytest.mark.parametrize("name", errors.__all__)
 def test_every_error_class_is_a_softtripod_error(name):
     cls = getattr(errors, name)

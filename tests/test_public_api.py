@@ -43,6 +43,7 @@ def _documented_params(func, doc):
     return missing
 
 
+@pytest.mark.docs_check
 @pytest.mark.parametrize("module", MODULES)
 def test_module_imports_and_declares_all(module):
     mod = importlib.import_module(module)
@@ -51,6 +52,7 @@ def test_module_imports_and_declares_all(module):
     assert mod.__doc__, f"{module} has no module docstring"
 
 
+@pytest.mark.docs_check
 def test_public_callables_document_their_parameters():
     problems = []
     for module, attr, obj in _public_callables():
@@ -71,6 +73,7 @@ def test_public_callables_document_their_parameters():
     assert not problems, "\n".join(problems)
 
 
+@pytest.mark.docs_check
 def test_no_var_keyword_in_public_signatures():
     offenders = []
     for module, attr, obj in _public_callables():
@@ -83,6 +86,7 @@ def test_no_var_keyword_in_public_signatures():
     assert not offenders, offenders
 
 
+@pytest.mark.docs_check
 def test_flat_namespace_resolves_every_name_and_rejects_others():
     for name in softtripod.__all__:
         assert getattr(softtripod, name) is not None
@@ -91,6 +95,7 @@ def test_flat_namespace_resolves_every_name_and_rejects_others():
         softtripod.no_such_name
 
 
+@pytest.mark.docs_check
 @pytest.mark.parametrize("module", MODULES)
 def test_every_name_in_all_exists(module):
     mod = importlib.import_module(module)
@@ -102,6 +107,7 @@ def test_every_name_in_all_exists(module):
     assert not missing, f"{module}.__all__ names {missing}, which it does not define"
 
 
+@pytest.mark.docs_check
 def test_public_modules_declare_all():
     # softtripod.cli holds commands (each module declares add_parser and run), no API of its own
     undeclared = [name for name in MODULES
@@ -111,6 +117,7 @@ def test_public_modules_declare_all():
     assert not undeclared, undeclared
 
 
+@pytest.mark.docs_check
 def test_the_top_level_namespace_reaches_every_subpackage():
     for name in ("model", "estimation", "control", "identification", "fem", "simulation",
                  "experiments", "hardware", "viz", "cli", "scenarios", "config", "errors"):
@@ -118,6 +125,7 @@ def test_the_top_level_namespace_reaches_every_subpackage():
         assert name in dir(softtripod)
 
 
+@pytest.mark.docs_check
 def test_the_top_level_namespace_exposes_what_its_docs_name():
     # the names the package docstring, the api module and the README use
     readme = Path(__file__).resolve().parents[1] / "README.md"

@@ -13,8 +13,13 @@ line) stays fast.
 
 import importlib
 
-from . import errors
-from .errors import *  # noqa: F401,F403
+from . import _numba_cache
+
+# before any kernel is defined: compiled code is cached per package source (see _numba_cache)
+_numba_cache.configure()
+
+from . import errors  # noqa: E402
+from .errors import *  # noqa: F401,F403,E402
 
 __version__ = "0.1.0"
 

@@ -1,6 +1,8 @@
 """``softtripod emulate`` then ``softtripod robot robot/kit.toml``, run as a user runs them
-(README, docs/hardware.md): two processes on fixed loopback ports chosen here, a third-party NatNet
-client on the same ports, and the error paths of both commands (one line, no traceback)."""
+(README, docs/hardware.md): two processes on fixed loopback ports reserved here (the
+``fixed_ports`` fixture: below the kernel's ephemeral range, locked across test sessions), a
+third-party NatNet client on the same ports, and the error paths of both commands (one line, no
+traceback)."""
 
 import contextlib
 import io
@@ -24,18 +26,6 @@ KIT = scenarios.path("robot/kit.toml")
 # The console script when it is installed next to this interpreter, as a user types it.
 _SCRIPT = Path(sys.executable).with_name("softtripod")
 CLI = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "softtripod.cli.main"]
-
-
-def _free_udp_ports(n):
-    """n distinct UDP ports free on 127.0.0.1 now (bound, then released)."""
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def _port_free(port):
@@ -103,15 +93,15 @@ def _run_kit_against(tmp_path, command_port, data_port):
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-def test_emulate_then_robot_on_fixed_free_ports(tmp_path):
-    _run_kit_against(tmp_path, *_free_udp_ports(2))
+def test_emulate_then_robot_on_fixed_free_ports(tmp_path, fixed_ports):
+    _run_kit_against(tmp_path, *fixed_ports.udp(2))
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(300)
-def test_emulate_the_reduced_tripod_then_robot(tmp_path):
+def test_emulate_the_reduced_tripod_then_robot(tmp_path, fixed_ports):
     """``emulate --plant reduced`` (its model built on first use when not cached) drives the kit."""
-    command_port, data_port = _free_udp_ports(2)
+    command_port, data_port = fixed_ports.udp(2)
     with _emulate("--command-port", str(command_port), "--data-port", str(data_port),
                   plant="reduced", duration_s=200, ready_s=240.0) as (emu, line):
         robot = _robot(tmp_path, json.loads(line)["serial"], line, "--duration", "2.5",
@@ -155,9 +145,9 @@ def test_emulate_then_robot_on_motives_default_ports(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.timeout(90)
-def test_a_third_party_natnet_client_reads_the_emulator_on_fixed_ports():
+def test_a_third_party_natnet_client_reads_the_emulator_on_fixed_ports(fixed_ports):
     natnet = pytest.importorskip("natnet")
-    command_port, data_port = _free_udp_ports(2)
+    command_port, data_port = fixed_ports.udp(2)
     with _emulate("--command-port", str(command_port), "--data-port", str(data_port)) as (emu, _):
         client = natnet.NatNetClient(server_ip_address="127.0.0.1", local_ip_address="127.0.0.1",
                                      command_port=command_port, data_port=data_port,
@@ -183,8 +173,8 @@ def test_a_third_party_natnet_client_reads_the_emulator_on_fixed_ports():
     assert numbers == sorted(numbers)
 
 
-def test_emulate_starts_once_on_fixed_ports():
-    command_port, data_port = _free_udp_ports(2)
+def test_emulate_starts_once_on_fixed_ports(fixed_ports):
+    command_port, data_port = fixed_ports.udp(2)
     proc = subprocess.run(CLI + ["emulate", "--command-port", str(command_port), "--data-port",
                                  str(data_port), "--duration", "0.5"],
                           capture_output=True, text=True, timeout=60)

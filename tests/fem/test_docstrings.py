@@ -5,6 +5,8 @@ import inspect
 
 import pytest
 
+pytestmark = pytest.mark.docs_check
+
 MODULES = [importlib.import_module(f"softtripod.fem.{name}")
            for name in ("mesh", "materials", "model", "integrators", "linearize")]
 

@@ -159,7 +159,8 @@ def test_plant_follows_the_full_model_and_its_perturbations(trained):
     full = run_inputs(FemTripodPlant(FemPlantConfig(), tripod=tripod), run)
     red = run_inputs(ReducedTripodPlant(ReducedPlantConfig(), model=rom), run)
     span = np.max(full["P"].max(axis=0) - full["P"].min(axis=0))
-    assert np.max(np.linalg.norm(red["P"] - full["P"], axis=1)) < 0.05 * span
+    # on its own training input (measured: max 0.57 % of the range); held out: see below
+    assert np.max(np.linalg.norm(red["P"] - full["P"], axis=1)) < 0.01 * span
     # A push lowers P while it acts and P comes back; a mass lowers it and stays.
     push = Push(0.05, 0.1, (-500.0, -1000.0, 0.0), 1, 0.8, 0.02)
     plant = ReducedTripodPlant(ReducedPlantConfig(), (push, AddedMass(0.02, 2, 0.5, 0.3)),
@@ -169,6 +170,25 @@ def test_plant_follows_the_full_model_and_its_perturbations(trained):
     assert min(ys[5:14]) < P0[1] - 0.02
     assert abs(ys[28] - P0[1]) < 0.02 and ys[-1] < P0[1] - 0.005
     assert np.allclose(plant.markers().mean(axis=0), plant.position)
+
+
+def test_reduced_model_on_a_held_out_input(trained):
+    # An input the model was not trained on (three sines of other frequencies, phases and
+    # offsets than the training swing): error of P against the full FEM, as % of P's range.
+    # Goals (docs/reduction.md): RMS <= 2 %, max <= 5 %. Measured (coarse mesh, this small
+    # training set): RMS 0.91 %, max 1.31 % of a 5.6 mm range.
+    tripod, rom, _ = trained
+    run = TrainingRun("held-out", 0.5, lambda t: np.radians(8.0 + 7.0 * np.sin(
+        2 * np.pi * np.array([1.3, 2.7, 3.1]) * t + np.array([0.4, 1.9, 3.3]))))
+    full = run_inputs(FemTripodPlant(FemPlantConfig(), tripod=tripod), run)
+    red = run_inputs(ReducedTripodPlant(ReducedPlantConfig(), model=rom), run)
+    span = np.max(full["P"].max(axis=0) - full["P"].min(axis=0))
+    error = np.linalg.norm(red["P"] - full["P"], axis=1)
+    rms_pct = 100.0 * np.sqrt(np.mean(error ** 2)) / span
+    max_pct = 100.0 * error.max() / span
+    assert span > 4.0
+    assert rms_pct <= 2.0 and max_pct <= 5.0            # the documented goals
+    assert rms_pct < 1.2 and max_pct < 1.8, (rms_pct, max_pct)  # near the measured values
 
 
 def test_save_and_load_round_trip_and_refuse_another_tripod(trained, tmp_path):

@@ -74,6 +74,21 @@ def test_unicast_every_version_and_source(version, source):
     assert client.state is ConnectionState.CLOSED
 
 
+def test_latency_is_the_emulated_one():
+    # The server's stamps (mid-exposure, transmit; 10 MHz ticks of this machine's monotonic
+    # clock) give the latency in s: at least the emulated 5 ms, and never more than the time
+    # from the markers' sampling to the frame's arrival (a latency read in ms as s is 1000x).
+    emulated = 0.005
+    with NatNetServerEmulator(_markers, command_port=0, data_port=0, latency_s=emulated) as emu:
+        with NatNetClient(_config(emu)) as client:
+            frames = _read(client, 5)
+        t0 = emu._t0                      # server time 0 on the monotonic clock
+    for f in frames:
+        transit = f.receive_time_s - (t0 + f.timestamp_s)   # sampling to arrival, s
+        assert emulated - 1e-6 <= f.latency_s <= transit + 1e-6, (f.latency_s, transit)
+        assert f.latency_s < emulated + 0.1               # encoding and sending: well below
+
+
 @pytest.mark.skipif(not _multicast_works(), reason="no multicast on the loopback interface")
 @pytest.mark.parametrize("version", [(3, 0), (4, 1)])
 def test_multicast(version):

@@ -109,14 +109,18 @@ def test_a_megapi_that_answers_runs_its_course(tmp_path, scripted_mocap, recordi
     assert summary.cycles > 100 and summary.replies_missing == 0  # close() waits for the last replies
 
 
-def _robot_config(emulated, tmp_path, **servo):
+def _robot_tables(emulated, tmp_path, duration_s=5.0, **servo):
     tables = emulated.robot_tables()
     tables["servo"].update(servo)
-    return from_dict(RobotConfig, {
-        "model": "synthetic", "controller": {"kind": "pid", "settling_time_s": 0.6}, **tables,
-        "loop": {"duration_s": 5.0, "log_path": str(tmp_path / "log.csv"),
-                 "status_interval_s": 0.0},
-        "reference": {"kind": "hold"}})
+    return {"model": "synthetic", "controller": {"kind": "pid", "settling_time_s": 0.6},
+            **tables,
+            "loop": {"duration_s": duration_s, "log_path": str(tmp_path / "log.csv"),
+                     "status_interval_s": 0.0},
+            "reference": {"kind": "hold"}}
+
+
+def _robot_config(emulated, tmp_path, **servo):
+    return from_dict(RobotConfig, _robot_tables(emulated, tmp_path, **servo))
 
 
 def test_a_wrong_serial_port_leaves_an_existing_log_untouched(tmp_path):
@@ -134,14 +138,55 @@ def test_a_wrong_serial_port_leaves_an_existing_log_untouched(tmp_path):
     assert log.read_text() == "yesterday's run\n"
 
 
+#: The child process of the signal test: runs the loop on the config in argv[1] (JSON), says
+#: "running" once the log has 100 control rows, and prints its summary and status text as JSON at the end.
+_SIGNALLED_CHILD = """
+import dataclasses, io, json, pathlib, sys, threading, time
+from softtripod.config import from_dict
+from softtripod.hardware.config import RobotConfig
+from softtripod.hardware.robot_loop import run_robot
+cfg = from_dict(RobotConfig, json.loads(sys.argv[1]))
+log = pathlib.Path(cfg.loop.log_path)
+def announce():
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline:
+        if log.exists() and log.read_text().count("control") > 100:
+            print("running", flush=True)
+            return
+        time.sleep(0.05)
+threading.Thread(target=announce, daemon=True).start()
+status = io.StringIO()
+summary = run_robot(cfg, status_stream=status)
+print(json.dumps({"summary": dataclasses.asdict(summary), "status": status.getvalue()},
+                 default=str), flush=True)
+"""
+
+
 def test_a_signal_is_reported_as_signal_everywhere(tmp_path):
+    # The loop runs in a child process, which gets the SIGINT: a signal sent to the test
+    # runner's own process would be pytest's to handle (it aborts the session).
+    import json
+    import subprocess
+    import sys
+
     plant, dt = build_emulated_plant("nominal")
     with EmulatedRobot(plant, command_port=0, data_port=0, dt_s=dt) as emulated:
-        cfg = _robot_config(emulated, tmp_path)
-        threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT)).start()
-        status = io.StringIO()
-        summary = run_robot(cfg, status_stream=status)
-    assert summary.stop_reason == "signal" and summary.safe_pose_sent
-    assert "stopped (signal)" in status.getvalue()
-    assert summary.mocap["packets_rejected"] == 0 and summary.mocap["frames_received"] > 50
-    assert summary.mocap["last_error"] is None and summary.mocap["rejections"] == {}
+        tables = _robot_tables(emulated, tmp_path, duration_s=20.0)
+        proc = subprocess.Popen([sys.executable, "-c", _SIGNALLED_CHILD, json.dumps(tables)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            assert proc.stdout.readline().strip() == "running"
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=20)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    assert proc.returncode == 0, err
+    result = json.loads(out.strip().splitlines()[-1])
+    summary = result["summary"]
+    assert summary["stop_reason"] == "signal" and summary["safe_pose_sent"]
+    assert summary["duration_s"] < 15.0                    # stopped by the signal, not the clock
+    assert "stopped (signal)" in result["status"]
+    assert summary["mocap"]["packets_rejected"] == 0 and summary["mocap"]["frames_received"] > 50
+    assert summary["mocap"]["last_error"] is None and summary["mocap"]["rejections"] == {}

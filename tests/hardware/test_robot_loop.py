@@ -67,6 +67,65 @@ def test_u_applied_is_the_replica_at_the_capture_time(tmp_path, scripted_mocap, 
     assert ctrl.resets[-1][1] == 0.0 and np.allclose(ctrl.resets[-1][0], REST)
 
 
+class _TimedReplica(ServoReplica):
+    """Records, for every command, the loop-clock time it was given and the monotonic time of
+    the call, and every capture time the applied angles were asked for."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.commands, self.queries = [], []
+
+    def command(self, u_rad, t):
+        self.commands.append((float(t), time.monotonic()))
+        super().command(u_rad, t)
+
+    def applied_at(self, t):
+        self.queries.append(float(t))
+        return super().applied_at(t)
+
+
+def test_capture_time_alignment_with_a_known_latency(tmp_path, scripted_mocap,
+                                                     recording_controller, instant_servo):
+    # Frames reach the loop 20 ms after their markers were sampled. The loop's clock must count
+    # from the first frame's *capture* (receive - latency): the controller's t and the replica's
+    # query times are capture times, and a command sent at monotonic time w is recorded at
+    # w - capture time of the first frame (within 1 ms), so that the applied angle at a capture
+    # time never includes a command sent after it.
+    latency = 0.020
+    frames = []
+
+    class Recorded(scripted_mocap):
+        def read_frame(self, timeout_s=None):
+            frame = super().read_frame(timeout_s)
+            if frame is not None:
+                frames.append(frame)
+            return frame
+
+    replica = _TimedReplica(instant_servo(), latency_s=0.0)
+    ctrl = recording_controller()
+    loop = _loop(tmp_path, ctrl, Recorded(lambda t: REST, rate_hz=100.0, latency_s=latency),
+                 replica=replica, duration_s=0.4)
+    loop.run()
+    capture = {f.frame_number: f.receive_time_s - latency for f in frames}
+    clock0 = frames[0].receive_time_s - latency          # the start frame's capture time
+    log = read_robot_log(tmp_path / "log.csv")
+    control = log["event"] == "control"
+    assert control.sum() >= 20
+    t_log = log["t_s"][control]
+    expected = np.array([capture[int(n)] - clock0 for n in log["frame"][control]])
+    np.testing.assert_allclose(t_log, expected, atol=1e-6)
+    np.testing.assert_allclose([s[0] for s in ctrl.steps[5:]], t_log, atol=1e-6)  # log: us
+    np.testing.assert_allclose(replica.queries[-len(t_log):], t_log, atol=1e-6)
+    # commands: recorded on the same clock; w - t_cmd - clock0 is the few microseconds between
+    # the loop reading the clock and the replica's call (it was -2 * latency with receive + latency)
+    offsets = np.array([w - t_cmd - clock0 for t_cmd, w in replica.commands[-len(t_log):]])
+    assert offsets.min() >= -1e-6, offsets.min()
+    assert np.median(offsets) < 1e-3 and np.percentile(offsets, 90) < 1e-3, offsets
+    # each command is recorded at least one latency after the capture it answered
+    t_cmd = np.array([c[0] for c in replica.commands[-len(t_log):]])
+    assert np.all(t_cmd - t_log >= latency - 1e-3)
+
+
 def test_capture_loss_holds_reports_and_resumes(tmp_path, scripted_mocap, recording_controller):
     ctrl = recording_controller()
     source = scripted_mocap(lambda t: REST, rate_hz=200.0)

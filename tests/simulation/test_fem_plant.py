@@ -173,3 +173,24 @@ def test_closed_loop_controllers_run_unchanged_on_the_fem_plant(kind):
     assert np.abs(result.P_true - P0).max() < 20.0
     assert np.abs(result.u_cmd - U0).max() > np.radians(0.1)
     np.testing.assert_allclose(result.P_true[-1], plant.position, atol=1.0)
+
+
+def test_closed_loop_on_the_fem_plant_reaches_the_target():
+    # A PID built on the FEM-condensed model (its B sets the direction and size of each
+    # command) brings P to a 1.5 mm step within the servos' whole-degree resolution; with B's
+    # sign flipped the same loop runs away to the range limits (measured: 37 mm off). The
+    # condensed model's poles (-73 to -2336 1/s) make it a quasi-static plant at 120 Hz, which
+    # is why the settling time asked for is short.
+    plant = FemTripodPlant()
+    model = condense(plant, U0)
+    P0 = plant.reset(U0)
+    target = P0 + np.array([1.0, -1.0, -0.5])
+    ref = StepReference([(0.0, P0), (0.1, target)], smoothing_s=0.1)
+    controller = build_controller({"kind": "pid", "settling_time_s": 0.05}, model, 120.0)
+    result = run_closed_loop(plant, controller, ref, 0.8, u0=U0, dt_s=1.0 / 240.0)
+    error = np.linalg.norm(result.P_true - target, axis=1)
+    late = result.t >= 0.6
+    # measured (coarse mesh): 1.5 mm at the step, 0.33 mm at 0.3 s, 0.04-0.09 mm from 0.6 s on
+    assert error[0] == pytest.approx(1.5, abs=0.01)
+    assert error[(result.t >= 0.3) & (result.t < 0.4)].max() < 0.8
+    assert error[late].max() < 0.25, error[late]
