@@ -10,8 +10,9 @@ For each mutant in turn the script
    interrupted run cannot leave a mutated source behind),
 2. runs the mutant's tests against the copy (``PYTHONPATH`` puts the copy's ``src`` first; the
    script checks that the copy's package is the one imported), with numba's cache in a private
-   folder keyed by the mutated source (``softtripod._numba_cache``), so every kernel the tests
-   call is compiled from the mutated file,
+   folder, keyed below it by the kernels' sources (``softtripod._numba_cache``), so every kernel
+   the tests call is compiled from the mutated file (a mutant outside the kernels' sources reuses
+   kernels compiled for an earlier mutant: they are the unmutated ones),
 3. reads the JUnit report: the mutant is *caught* only when at least one of its tests failed on
    an assertion (``AssertionError``, or ``pytest.raises``/``pytest.fail`` failing). A mutant whose
    tests only crash (an exception other than an assertion, a collection error) or pass *survives*,
@@ -152,8 +153,7 @@ MUTANTS = (
            "d_data = model.rayleigh_mass * m_data + model.rayleigh_stiffness * kw_data",
            "d_data = model.rayleigh_mass * m_data",
            "FEM linearisation: the stiffness-proportional Rayleigh damping dropped",
-           ("tests/fem/test_condensation.py", "tests/fem/test_integrators.py::"
-            "test_linearize_restricts_the_model_matrices")),
+           ("tests/fem/test_integrators.py::test_linearize_restricts_the_model_matrices",)),
     Mutant("reduced-damping-dropped", "fem/reduced_kernels.py",
            "_, inverted = reduced_forces(law, x_new, v_loc, beta,",
            "_, inverted = reduced_forces(law, x_new, v_loc, 0.0 * beta,",
@@ -224,7 +224,9 @@ def run_mutant(m: Mutant, copy: Path, python: str) -> Outcome:
     junit = copy / f"junit-{m.name}.xml"
     env = dict(os.environ)
     env["PYTHONPATH"] = str(copy / "src") + os.pathsep + env.get("PYTHONPATH", "")
-    env["NUMBA_CACHE_DIR"] = str(copy / "numba-cache")  # keyed below it by the mutated source
+    # keyed below it by the kernels' sources: a mutant of a kernel (or of a file one imports)
+    # compiles afresh, one elsewhere reuses what an earlier mutant compiled from the same kernels
+    env["NUMBA_CACHE_DIR"] = str(copy / "numba-cache")
     env.pop("PYTEST_ADDOPTS", None)
     cmd = [python, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-o", "addopts=",
            "--import-mode=importlib", "--maxfail=3", f"--junitxml={junit}",
@@ -240,7 +242,6 @@ def run_mutant(m: Mutant, copy: Path, python: str) -> Outcome:
             tail = f"timed out after {TIMEOUT_S} s"
     finally:
         target.write_text(original)
-        shutil.rmtree(copy / "numba-cache", ignore_errors=True)
     seconds = time.monotonic() - t0
     asserted, other = _failures(junit)
     if asserted:

@@ -85,6 +85,7 @@ def test_latency_is_the_emulated_one():
         t0 = emu._t0                      # server time 0 on the monotonic clock
     for f in frames:
         transit = f.receive_time_s - (t0 + f.timestamp_s)   # sampling to arrival, s
+        assert f.latency_s is not None, "no latency from the server's stamps"
         assert emulated - 1e-6 <= f.latency_s <= transit + 1e-6, (f.latency_s, transit)
         assert f.latency_s < emulated + 0.1               # encoding and sending: well below
 
