@@ -131,7 +131,8 @@ MUTANTS = (
            ("tests/hardware/test_protocols.py",)),
     # -------------------------------------------------------------- NatNet and the robot loop
     Mutant("natnet-rigid-body-axes", "hardware/natnet/protocol.py",
-           "return RigidBody(rid, np.array((x, y, z)),", "return RigidBody(rid, np.array((x, z, y)),",
+           "return RigidBody(rid, np.array((x, y, z)),",
+           "return RigidBody(rid, np.array((x, z, y)),",
            "NatNet frame: rigid body position decoded as (x, z, y)",
            ("tests/hardware/test_natnet_protocol.py",)),
     Mutant("natnet-latency-ms-as-s", "hardware/natnet/client.py",
@@ -142,13 +143,15 @@ MUTANTS = (
            "return float(frame.receive_time_s) - float(latency)",
            "return float(frame.receive_time_s) + float(latency)",
            "robot loop: capture time = receive + latency instead of - latency",
-           ("tests/hardware/test_robot_loop.py::test_capture_time_alignment_with_a_known_latency",)),
+           ("tests/hardware/test_robot_loop.py::"
+            "test_capture_time_alignment_with_a_known_latency",)),
     # -------------------------------------------------------------- FEM and the reduced model
     Mutant("fem-input-matrix-sign", "fem/condensation.py",
            "B = M_inv @ K_P @ S\n", "B = -(M_inv @ K_P @ S)\n",
            "FEM condensation: the input matrix B with its sign flipped (controller pushes the "
            "wrong way)",
-           ("tests/simulation/test_fem_plant.py::test_closed_loop_on_the_fem_plant_reaches_the_target",)),
+           ("tests/simulation/test_fem_plant.py::"
+            "test_closed_loop_on_the_fem_plant_reaches_the_target",)),
     Mutant("fem-damping-dropped", "fem/linearize.py",
            "d_data = model.rayleigh_mass * m_data + model.rayleigh_stiffness * kw_data",
            "d_data = model.rayleigh_mass * m_data",
@@ -161,7 +164,8 @@ MUTANTS = (
            ("tests/fem/test_reduction.py::test_reduced_model_on_a_held_out_input",)),
     # -------------------------------------------------------------- metrics
     Mutant("metrics-settling-interpolation", "simulation/metrics.py",
-           "frac = (e[i] - band) / (e[i] - e[i + 1])", "frac = (e[i + 1] - band) / (e[i] - e[i + 1])",
+           "frac = (e[i] - band) / (e[i] - e[i + 1])",
+           "frac = (e[i + 1] - band) / (e[i] - e[i + 1])",
            "settling time: the band crossing interpolated from the wrong sample",
            ("tests/simulation/test_metrics.py",)),
     Mutant("metrics-rms-is-mean", "simulation/metrics.py",
@@ -212,7 +216,8 @@ def _failures(junit: Path) -> tuple[list, list]:
                 if tag == "failure" and _is_assertion(message):
                     asserted.append(name)
                 else:
-                    other.append(f"{name} ({tag}: {message.splitlines()[0][:80] if message else '?'})")
+                    first = message.splitlines()[0][:80] if message else "?"
+                    other.append(f"{name} ({tag}: {first})")
     return asserted, other
 
 
