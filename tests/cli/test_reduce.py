@@ -1,7 +1,6 @@
 """``softtripod reduce`` run as a user runs it (README, docs/reduction.md): a process, its output
-lines, the model file and its validation report; bad arguments fail in one line before any work."""
+line, the model file and a plant on it; bad arguments fail in one line before any work."""
 
-import json
 import re
 import subprocess
 import sys
@@ -13,6 +12,7 @@ import pytest
 
 from softtripod.fem.reduction import ReducedTripodModel
 from softtripod.fem.tripod import Tripod
+from softtripod.simulation.reduced_plant import ReducedPlantConfig, ReducedTripodPlant
 
 _SCRIPT = Path(sys.executable).with_name("softtripod")
 CLI = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "softtripod.cli.main"]
@@ -37,31 +37,28 @@ def test_an_unknown_experiment_is_refused(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(900)
-def test_reduce_builds_a_model_and_its_report(tmp_path):
-    # The README's command on the default (coarse) mesh, with the report cut to one experiment
-    # and no sweep; the snapshots come from the user's cache when an earlier run made them.
-    proc = subprocess.run(CLI + ["reduce", "--out", "rom.npz", "--experiments", "step_y",
-                                 "--no-sweep", "--no-progress"],
-                          capture_output=True, text=True, timeout=880, cwd=tmp_path)
+@pytest.mark.timeout(600)
+def test_reduce_builds_a_model_a_plant_runs_on(tmp_path):
+    # The README's command on the default (coarse) mesh, without the validation report (its runs
+    # are tested through validate_reduced_model in tests/fem/test_reduction.py); the snapshots
+    # come from the user's cache when an earlier run made them, as on a user's second run.
+    proc = subprocess.run(CLI + ["reduce", "--out", "rom.npz", "--no-report", "--no-progress"],
+                          capture_output=True, text=True, timeout=580, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    lines = proc.stdout.strip().splitlines()
+    (line,) = proc.stdout.strip().splitlines()
     built = re.fullmatch(r"reduced model: rom\.npz \(r = (\d+) modes, (\d+) of (\d+) elements; "
-                         r"snapshots \d+ s( \(cached\))?, training \d+ s\)", lines[0])
-    assert built, lines[0]
+                         r"snapshots \d+ s( \(cached\))?, training \d+ s\)", line)
+    assert built, line
     r, sampled, total = (int(g) for g in built.groups()[:3])
-    assert 10 <= r <= 60 and 0 < sampled < total
-    report = re.fullmatch(r"report: rom-report/report\.md \(\d+ s; worst RMS error ([\d.]+) % "
-                          r"of a run's range\)", lines[-1])
-    assert report, lines[-1]
+    # measured (coarse): r = 30 modes, 357 of 828 elements
+    assert 20 <= r <= 40 and 0 < sampled < total
+    assert not (tmp_path / "rom-report").exists()
     model = ReducedTripodModel.load(tmp_path / "rom.npz", Tripod(level="coarse"))
     assert model.r == r and model.n_sampled == sampled
-    assert (tmp_path / "rom-report" / "report.md").is_file()
-    validation = json.loads((tmp_path / "rom-report" / "validation.json").read_text())
-    # the held-out inputs meet the documented goals (docs/reduction.md: RMS <= 2 %, max <= 5 %;
-    # measured on the coarse mesh: RMS 0.22-0.82 %, max 0.60-1.72 %)
-    for row in validation["holdout"]:
-        assert row["rms_pct"] <= 2.0 and row["max_pct"] <= 5.0, row
-    (step,) = validation["experiments"]
-    assert step["replay"]["rms_pct"] <= 2.0 and step["replay"]["range_mm"] > 5.0
-    assert np.isfinite(step["rms_pct"])
+    # the file is what simulate/emulate load: the reduced plant rests where the full FEM does
+    # (P_y 33.1 mm on the coarse mesh) and a swing of the arms moves P
+    plant = ReducedTripodPlant(ReducedPlantConfig(model=str(tmp_path / "rom.npz")))
+    P0 = plant.reset(np.zeros(3))
+    assert abs(P0[1] - 33.1) < 0.3 and abs(P0[0]) < 0.3 and abs(P0[2]) < 0.3
+    P = [plant.step(np.radians([10.0, 10.0, 10.0]), 0.01) for _ in range(30)]
+    assert P[-1][1] > P0[1] + 0.5
