@@ -64,77 +64,90 @@ MUTANTS = (
     Mutant("eq9-bu-sign", "estimation/uncertainty.py",
            "acc -= B[i, j] * u[j]", "acc += B[i, j] * u[j]",
            "(9): d_hat = xi3 - A_p xi1 - A_v xi2 + B u (sign of B u flipped)",
-           ("tests/estimation/test_uncertainty.py",)),
+           ("tests/estimation/test_uncertainty.py::test_batch_recovers_d_exactly",
+            # through the controller's kernel, which inlines (9) from the other file
+            "tests/control/test_compensating.py::test_theorem2_step_force_is_rejected")),
     Mutant("eq9-av-dropped", "estimation/uncertainty.py",
            "acc -= A_p[i, j] * xi[0, j] + A_v[i, j] * xi[1, j]",
            "acc -= A_p[i, j] * xi[0, j]",
            "(9): the A_v P' term dropped",
-           ("tests/estimation/test_uncertainty.py",)),
+           ("tests/estimation/test_uncertainty.py::test_batch_recovers_d_exactly",)),
     Mutant("eq10-model-sign", "control/kernels.py",
            "v[i] = -comp * d_f[i] - model + ref[2, i]",
            "v[i] = -comp * d_f[i] + model + ref[2, i]",
            "(10): + A_p P + A_v P' instead of - (nominal model added, not cancelled)",
-           ("tests/control/test_compensating.py",)),
+           ("tests/control/test_compensating.py::"
+            "test_theorem1_tracking_with_exact_derivatives",)),
     Mutant("eq10-feedforward-dropped", "control/kernels.py",
            "- model + ref[2, i] + Kp[i] * e", "- model + Kp[i] * e",
            "(10): the reference's P_r'' feed-forward dropped",
-           ("tests/control/test_compensating.py",)),
+           ("tests/control/test_compensating.py::"
+            "test_theorem1_tracking_with_exact_derivatives",)),
     Mutant("eq10-kd-sign", "control/kernels.py",
            "+ Kp[i] * e + Kd[i] * ed", "+ Kp[i] * e - Kd[i] * ed",
            "(10): - Kd e' (derivative gain with the wrong sign)",
-           ("tests/control/test_compensating.py",)),
+           ("tests/control/test_compensating.py::"
+            "test_theorem1_tracking_with_exact_derivatives",)),
     # -------------------------------------------------------------- differentiators
     Mutant("diff-euler-chain", "estimation/kernels.py",
            "acc += tau * s.z[i + 1, c]", "acc += 0.5 * tau * s.z[i + 1, c]",
            "explicit Euler scheme: half the integrator chain's step",
-           ("tests/estimation/test_levant.py", "tests/estimation/test_high_gain.py")),
+           ("tests/estimation/test_levant.py::"
+            "test_euler_is_first_order_and_an_order_behind_on_the_first_derivative",)),
     Mutant("diff-taylor-coefficients", "estimation/kernels.py",
            "coef *= tau / (j + 1)", "coef *= tau / (j + 2)",
            "Taylor / exact schemes: tau^j / (j+1)! instead of tau^j / j!",
-           ("tests/estimation/test_levant.py", "tests/estimation/test_homd.py")),
+           ("tests/estimation/test_levant.py::"
+            "test_error_shrinks_like_tau_to_the_n_plus_1_minus_i",)),
     Mutant("diff-exact-scale", "estimation/kernels.py",
            "            scale_i /= tau\n", "            scale_i /= 2.0 * tau\n",
            "exact (eigenvalue-mapping) scheme: injection of derivative i scaled by 1/(2 tau)^i",
-           ("tests/estimation/test_high_gain.py", "tests/estimation/test_levant.py")),
+           ("tests/estimation/test_high_gain.py::"
+            "test_bias_shrinks_like_epsilon_to_the_n_plus_1_minus_i",)),
     Mutant("diff-implicit-chain", "estimation/kernels.py",
            "w_next = s.z[i, c] + tau * w_next", "w_next = s.z[i, c] + 0.5 * tau * w_next",
            "implicit scheme: half the integrator chain's step in the prediction",
-           ("tests/estimation/test_levant.py",)),
+           ("tests/estimation/test_levant.py::"
+            "test_implicit_reaches_the_same_rates_and_holds_z0_on_the_sample",)),
     Mutant("diff-high-gain-epsilon", "estimation/high_gain.py",
            "return 1.0, scaled_gains(lam, 1.0, 1.0 / eps)",
            "return 1.0, scaled_gains(lam, 1.0, 0.5 / eps)",
            "high-gain (4)-(6): gains of 2 epsilon instead of epsilon",
-           ("tests/estimation/test_high_gain.py",)),
+           ("tests/estimation/test_high_gain.py::"
+            "test_bias_shrinks_like_epsilon_to_the_n_plus_1_minus_i",)),
     Mutant("diff-levant-lambda", "estimation/gains.py",
            "2: (2.0, 2.12, 1.1),", "2: (2.0, 2.12, 0.11),",
            "Levant (7), n = 2: lambda_2 = 0.11 instead of 1.1 (too weak for |P'''| <= L)",
-           ("tests/estimation/test_levant.py",)),
+           ("tests/estimation/test_levant.py::"
+            "test_error_shrinks_like_tau_to_the_n_plus_1_minus_i",)),
     Mutant("diff-homd-scale", "estimation/homd.py",
            "return alpha, scaled_gains(lam, alpha, 1.0 / eps, scale)",
            "return alpha, scaled_gains(lam, alpha, 1.0 / eps, 1.0)",
            "HOMD (7): the injection's scale s ignored",
-           ("tests/estimation/test_homd.py",)),
+           ("tests/estimation/test_homd.py::"
+            "test_scale_sets_where_the_injection_equals_the_linear_one",)),
     # -------------------------------------------------------------- servo boards
     Mutant("kit-byte-offset", "model/angles.py",
            "SERVO_DEGREE_OFFSET = 179", "SERVO_DEGREE_OFFSET = 180",
            "kit: byte = floor(deg) + 180 (off by one against SOFA's + 179)",
-           ("tests/test_model_angles.py", "tests/hardware/test_protocols.py")),
+           ("tests/test_model_angles.py::test_the_table_rest_and_limits",)),
     Mutant("kit-floor-rounds", "hardware/protocols.py",
            "return np.floor(np.asarray(values, dtype=float) + _FLOOR_EPS_DEG).astype(int)",
            "return np.round(np.asarray(values, dtype=float) + _FLOOR_EPS_DEG).astype(int)",
            "both boards: whole degrees rounded instead of floored as the kit's sketch does",
-           ("tests/hardware/test_protocols.py",)),
+           ("tests/hardware/test_protocols.py::"
+            "test_whole_degrees_are_the_floor_as_in_sofas_mapping",)),
     Mutant("megapi-port-slot-swapped", "hardware/protocols.py",
            "MEGAPI_DEVICE_SERVO, int(port), int(slot), int(angle_deg)])",
            "MEGAPI_DEVICE_SERVO, int(slot), int(port), int(angle_deg)])",
            "MegaPi: the run frame's port and slot bytes swapped",
-           ("tests/hardware/test_protocols.py",)),
+           ("tests/hardware/test_protocols.py::TestMegaPi::test_servo_run_frame_layout",)),
     # -------------------------------------------------------------- NatNet and the robot loop
     Mutant("natnet-rigid-body-axes", "hardware/natnet/protocol.py",
            "return RigidBody(rid, np.array((x, y, z)),",
            "return RigidBody(rid, np.array((x, z, y)),",
            "NatNet frame: rigid body position decoded as (x, z, y)",
-           ("tests/hardware/test_natnet_protocol.py",)),
+           ("tests/hardware/test_natnet_protocol.py::test_frame_round_trip_every_section",)),
     Mutant("natnet-latency-ms-as-s", "hardware/natnet/client.py",
            "latency = (sent - mid) / freq\n", "latency = (sent - mid) / freq * 1000.0\n",
            "NatNet client: the server latency read in ms as s",
@@ -167,12 +180,12 @@ MUTANTS = (
            "frac = (e[i] - band) / (e[i] - e[i + 1])",
            "frac = (e[i + 1] - band) / (e[i] - e[i + 1])",
            "settling time: the band crossing interpolated from the wrong sample",
-           ("tests/simulation/test_metrics.py",)),
+           ("tests/simulation/test_metrics.py::test_settling_time_exact_and_interpolated",)),
     Mutant("metrics-rms-is-mean", "simulation/metrics.py",
            "return float(np.sqrt(np.mean(e ** 2))) if e.size else math.nan",
            "return float(np.mean(np.abs(e))) if e.size else math.nan",
            "RMS error computed as the mean absolute error",
-           ("tests/simulation/test_metrics.py",)),
+           ("tests/simulation/test_metrics.py::test_iae_rms_max_steady_state",)),
 )
 
 
@@ -234,7 +247,7 @@ def run_mutant(m: Mutant, copy: Path, python: str) -> Outcome:
     env["NUMBA_CACHE_DIR"] = str(copy / "numba-cache")
     env.pop("PYTEST_ADDOPTS", None)
     cmd = [python, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-o", "addopts=",
-           "--import-mode=importlib", "--maxfail=3", f"--junitxml={junit}",
+           "--import-mode=importlib", "-x", f"--junitxml={junit}",
            "-W", "error::RuntimeWarning:softtripod.*", *m.options, *m.tests]
     t0 = time.monotonic()
     try:
