@@ -22,16 +22,16 @@ import hashlib
 import os
 import re
 import sys
+import tempfile
 from pathlib import Path
 
 __all__ = ["kernel_sources", "source_digest", "keyed_cache_dir", "configure"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 _KEYED_NAME = re.compile(r"softtripod-src-[0-9a-f]{16}$")
-
-
 _USES_NUMBA = re.compile(r"^\s*(?:import numba|from numba\b)", re.M)
-# "from .a.b import x, y" / "from .. import (x, y)" / "import softtripod.a" / "from softtripod.a import x"
+# "from .a.b import x, y", "from .. import (x, y)", "import softtripod.a",
+# "from softtripod.a import x"
 _IMPORT = re.compile(r"^\s*(?:from\s+(\.+|softtripod\b)([\w.]*)\s+import\s+(\([^)]*\)|[^\n#]+)"
                      r"|import\s+softtripod\b([\w.]*))", re.M)
 
@@ -99,7 +99,13 @@ def source_digest(package_dir: Path = _PACKAGE_DIR) -> str:
 
 def _default_base() -> Path:
     xdg = os.environ.get("XDG_CACHE_HOME")
-    root = Path(xdg) if xdg else Path.home() / ".cache"
+    if xdg:
+        root = Path(xdg)
+    else:
+        try:
+            root = Path.home() / ".cache"
+        except RuntimeError:           # no home directory: numba then falls back by itself
+            root = Path(tempfile.gettempdir())
     return root / "softtripod" / "numba"
 
 
