@@ -227,7 +227,8 @@ def _failures(junit: Path) -> tuple[list, list]:
             for node in case.findall(tag):
                 message = node.get("message") or ""
                 if tag == "failure" and _is_assertion(message):
-                    asserted.append(name)
+                    first = " ".join(message.split())[:90]
+                    asserted.append(f"{name}: {first}")
                 else:
                     first = message.splitlines()[0][:80] if message else "?"
                     other.append(f"{name} ({tag}: {first})")
