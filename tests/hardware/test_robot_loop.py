@@ -117,7 +117,7 @@ def test_capture_time_alignment_with_a_known_latency(tmp_path, scripted_mocap,
     np.testing.assert_allclose([s[0] for s in ctrl.steps[5:]], t_log, atol=1e-6)  # log: us
     np.testing.assert_allclose(replica.queries[-len(t_log):], t_log, atol=1e-6)
     # commands: recorded on the same clock; w - t_cmd - clock0 is the few microseconds between
-    # the loop reading the clock and the replica's call (it was -2 * latency with receive + latency)
+    # the loop reading the clock and the replica's call (2 * latency with receive + latency)
     offsets = np.array([w - t_cmd - clock0 for t_cmd, w in replica.commands[-len(t_log):]])
     assert offsets.min() >= -1e-6, offsets.min()
     assert np.median(offsets) < 1e-3 and np.percentile(offsets, 90) < 1e-3, offsets
