@@ -29,17 +29,6 @@ _SCRIPT = Path(sys.executable).with_name("softtripod")
 CLI = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "softtripod.cli.main"]
 
 
-def _free_udp_ports(n):
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
 def _port_free(port, address="127.0.0.1"):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         try:
@@ -85,10 +74,10 @@ def _suggested_commands(name):
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-def test_the_commands_kit_toml_suggests_run_as_written_without_false_warnings(tmp_path):
+def test_the_commands_kit_toml_suggests_run_as_written_without_false_warnings(tmp_path, fixed_ports):
     emulate_cmd, robot_cmd = _suggested_commands("robot/kit.toml")
     assert emulate_cmd[:2] == ["softtripod", "emulate"] and robot_cmd[:2] == ["softtripod", "robot"]
-    command_port, data_port = _free_udp_ports(2)   # instead of 1510/1511, which may be taken here
+    command_port, data_port = fixed_ports.udp(2)   # instead of 1510/1511, which may be taken here
     with _emulate(emulate_cmd[2:] + ["--command-port", str(command_port), "--data-port",
                                      str(data_port)]) as (emu, line):
         endpoints = json.loads(line)
@@ -210,11 +199,11 @@ def test_a_co_located_multicast_client_reads_the_emulator_on_motives_default_por
 
 @pytest.mark.slow
 @pytest.mark.timeout(90)
-def test_the_natnet_package_in_multicast_mode_reads_the_emulator(tmp_path):
+def test_the_natnet_package_in_multicast_mode_reads_the_emulator(tmp_path, fixed_ports):
     natnet = pytest.importorskip("natnet")
     if not _multicast_on_loopback():
         pytest.skip("this kernel refuses multicast on the loopback interface")
-    command_port, data_port = _free_udp_ports(2)
+    command_port, data_port = fixed_ports.udp(2)
     import io
 
     with _emulate(["--command-port", str(command_port), "--data-port", str(data_port)]):

@@ -30,17 +30,6 @@ CLI = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "softtripod
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
-def _free_ports(n, kind=socket.SOCK_STREAM):
-    socks = [socket.socket(socket.AF_INET, kind) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
 @contextlib.contextmanager
 def _process(args, ready_s=30.0, stream="stdout"):
     """Start a command; yield (process, its first line on ``stream``); always ended at the end."""
@@ -63,10 +52,10 @@ def _process(args, ready_s=30.0, stream="stdout"):
 class _Browser:
     """Headless Chromium on a fixed free DevTools port, driven over its WebSocket protocol."""
 
-    def __init__(self, tmp_path):
+    def __init__(self, tmp_path, port):
         from websockets.sync.client import connect
 
-        self.port = _free_ports(1)[0]
+        self.port = port
         self.proc = subprocess.Popen(
             [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
              "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -148,14 +137,13 @@ def _watch(browser, url, seconds):
 
 @pytest.mark.slow
 @pytest.mark.timeout(180)
-def test_live_pages_of_emulate_and_robot_update_in_headless_chromium(tmp_path):
+def test_live_pages_of_emulate_and_robot_update_in_headless_chromium(tmp_path, fixed_ports):
     if CHROMIUM is None:
         pytest.skip("chromium is not installed (apt-get install chromium); .ci/run installs it")
     pytest.importorskip("websockets")
-    command_port, data_port = _free_ports(2, socket.SOCK_DGRAM)
-    emulate_live, robot_live = _free_ports(2)
+    command_port, data_port, emulate_live, robot_live, devtools = fixed_ports.udp(5)
     # the browser first: its start-up load on a small machine must not fall on the loop's run
-    browser = _Browser(tmp_path)
+    browser = _Browser(tmp_path, devtools)
     with contextlib.ExitStack() as stack:
         stack.callback(browser.close)
         _watch_both(browser, tmp_path, command_port, data_port, emulate_live, robot_live)
