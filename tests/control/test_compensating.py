@@ -221,3 +221,24 @@ def test_replay_fallback_for_other_controllers(paper_model, oracle_factory):
     np.testing.assert_array_equal(out, [c2.step(Y[k], 0.01 * (k + 1), np.zeros((3, 3)), np.zeros(3)) for k in range(5)])
     with pytest.raises(ShapeError, match="'refs'"):
         c.replay(Y, 0.1 + 0.01 * np.arange(5), np.zeros((5, 3)), np.zeros((5, 3)))
+
+
+@pytest.mark.parametrize("affine", [True, False])
+def test_without_compensation_the_affine_model_holds_the_rest_pose(stable_model, loop,
+                                                                    oracle_factory, references, affine):
+    """P measured from the base: the plant's constant d0 holds P0 = -A_p^-1 d0 at u = 0. The law
+    without d-hat on the affine model commands u = 0 there; on the linear model it pushes towards
+    P = 0 and settles at the offset's error -Kp^-1 d0 (the dropped-offset ablation)."""
+    d0 = np.array([-20.0, 130.0, 8.0])
+    P0 = -np.linalg.solve(stable_model.A_p, d0)
+    model = stable_model.with_offset(d0) if affine else stable_model
+    Kp, Kd = gains_from_settling(0.5, 1.0)
+    o = oracle_factory(order=2)
+    ctrl = CompensatingController(model, o, Kp, Kd, compensate=False, input_aware=False)
+    r = loop(ctrl, stable_model, references["setpoint"](P0), lambda t, P, V: d0, 2.0, oracle=o, P0=P0)
+    err = np.abs(r["P"][-1] - P0).max()
+    if affine:
+        assert err < 1e-9
+        assert np.abs(r["u"]).max() < 1e-9
+    else:
+        np.testing.assert_allclose(r["P"][-1] - P0, d0 / Kp, rtol=0.02)  # e = -Kp^-1 d0

@@ -72,3 +72,21 @@ def test_acceleration_matches_state_space(rng):
     A, Bs = m.state_space()
     x = np.hstack([P, V])
     np.testing.assert_allclose(m.acceleration(P, V, u), (x @ A.T + u @ Bs.T)[:, 3:], atol=1e-12)
+
+
+def test_affine_offset_round_trips_and_enters_the_prediction(tmp_path, rng):
+    d0 = np.array([1.0e3, 2.4e4, -2.0e3])
+    m = NominalModel(A_v=-np.eye(3), A_p=-800.0 * np.eye(3), B=300.0 * np.eye(3), name="a", d0=d0)
+    assert m.is_affine and not NominalModel.paper().is_affine
+    path = tmp_path / "model.toml"
+    m.save(path)
+    back = NominalModel.load(path)
+    np.testing.assert_array_equal(back.d0, d0)
+    np.testing.assert_allclose(m.acceleration(np.zeros(3), np.zeros(3), np.zeros(3)), d0)
+    # the rest command of P0 = -A_p^-1 d0 is zero; without d0 it is the whole offset
+    P0 = -np.linalg.solve(m.A_p, d0)
+    np.testing.assert_allclose(m.rest_command(P0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(m.with_offset(None).rest_command(P0), d0 / 300.0)
+    assert "d0" not in NominalModel.paper().to_dict()["model"]
+    with pytest.raises(ShapeError, match="'d0' parameter of NominalModel"):
+        NominalModel(A_v=m.A_v, A_p=m.A_p, B=m.B, d0=[1.0, 2.0])

@@ -54,3 +54,20 @@ def test_rejects_bad_gains(paper_model, oracle_factory):
         SlidingModeController(paper_model, oracle_factory(1), 0.0, 1.0, 0.1).reset(np.zeros(3))
     with pytest.raises(ValueError, match="'phi' parameter of SlidingModeController must be >= 0"):
         SlidingModeController(paper_model, oracle_factory(1), 1.0, 1.0, -0.1).reset(np.zeros(3))
+
+
+def test_the_affine_model_s_offset_is_part_of_the_law(stable_model, loop, oracle_factory, references):
+    """With d0 in the model the switching gain only has to cover the rest of d; without it a gain
+    below |d0| leaves P off the set-point."""
+    d0 = np.array([-20.0, 130.0, 8.0])
+    P0 = -np.linalg.solve(stable_model.A_p, d0)
+    g = smc_gains(0.4, 10.0, 0.05)
+    errors = {}
+    for affine in (True, False):
+        o = oracle_factory(order=1)
+        model = stable_model.with_offset(d0) if affine else stable_model
+        r = loop(SlidingModeController(model, o, g["lam"], g["K"], g["phi"]), stable_model,
+                 references["setpoint"](P0), lambda t, P, V: d0, 2.0, oracle=o, P0=P0)
+        errors[affine] = np.abs(r["P"][-1] - P0).max()
+    assert errors[True] < 1e-6
+    assert errors[False] > 1.0

@@ -4,7 +4,7 @@
 
     \\hat d = \\xi_3 - A_p \\xi_1 - A_v \\xi_2 - B u_{applied}            \\qquad (9)
 
-    u = B^{-1} [-\\hat d - A_p \\xi_1 - A_v \\xi_2 + \\ddot P_r + K_p e + K_d \\dot e]   \\qquad (10)
+    u = B^{-1} [-\\hat d - A_p \\xi_1 - A_v \\xi_2 - d_0 + \\ddot P_r + K_p e + K_d \\dot e]   \\qquad (10)
 
 with e = P_r - xi1, e' = P_r' - xi2, the paper's A_p1 -> A_v, A_p2 -> A_p (NOTES.md erratum 1)
 and B u restored in (9) (erratum 8). Substituting (9), (10) reads u = u_applied + B^-1 (P_r'' - xi3
@@ -131,12 +131,13 @@ class CompensatingController(LimitedController):
         y0, u0, t0 = self._start(y0, t0, u0)
         state = K.new_state(K.COMPENSATING_STATE, t0, u0)
         state["estimates"][0, 0] = y0
-        # At rest under u0 (P' = P'' = 0), (9) gives d = -A_p y0 - B u0: the filter starts there.
+        # At rest under u0 (P' = P'' = 0), (9) gives d = -A_p y0 - B u0 - d0: the filter starts there.
         rest = np.zeros((3, 3))
         rest[0] = y0
         model = self.model
         uncertainty_estimate(rest, u0, model.A_p, model.A_v, model.B, True,
                              state["d_hat_filtered"][0])
+        state["d_hat_filtered"][0] -= model.d0
         self.differentiator.reset(y0, t0)
         self._homogeneous = homogeneous_records(self.differentiator) is not None
         self._y_free = np.zeros(3)

@@ -39,8 +39,9 @@ MODE_CORRECTED, MODE_NO_COMPENSATION, MODE_LITERAL = 0, 1, 2
 _V3 = (np.float64, 3)
 _M33 = (np.float64, (3, 3))
 # The nominal model and the command limits, first in every parameter record.
+# d0 (mm/s^2) is the affine model's constant term (NominalModel.d0): zero for a linear model.
 _MODEL_AND_LIMITS = [("A_p", *_M33), ("A_v", *_M33), ("B", *_M33), ("B_inv", *_M33),
-                     ("u_min", *_V3), ("u_max", *_V3), ("rate_max", *_V3)]
+                     ("d0", *_V3), ("u_min", *_V3), ("u_max", *_V3), ("rate_max", *_V3)]
 
 #: Parameters of :class:`~softtripod.control.compensating.CompensatingController`.
 COMPENSATING_PARAMETERS = np.dtype(_MODEL_AND_LIMITS + [
@@ -83,6 +84,7 @@ def new_parameters(dtype: np.dtype, model, lim: np.ndarray, **gains) -> np.ndarr
     u_min, u_max, rate_max) and the named gains."""
     prm = np.zeros(1, dtype)
     prm["A_p"], prm["A_v"], prm["B"], prm["B_inv"] = model.A_p, model.A_v, model.B, model.B_inv
+    prm["d0"] = model.d0
     prm["u_min"], prm["u_max"], prm["rate_max"] = lim
     for name, value in gains.items():
         prm[name] = value
@@ -166,15 +168,15 @@ def input_responses(q, U, t, t_prev, B, out):
 def compensating_law(p, s, ref, dt):
     """The law (10) on the estimates P_hat, P_dot_hat (s.estimates) and s.d_hat of (9):
 
-    u = B^-1 [-d_f - A_p P_hat - A_v P_dot_hat + P_r'' + Kp e + Kd e_dot]
+    u = B^-1 [-d_f - A_p P_hat - A_v P_dot_hat - d0 + P_r'' + Kp e + Kd e_dot]
 
-    with d_f = s.d_hat through a backward-Euler low-pass of time constant tau_d (exact
+    with d0 the affine model's constant term, d_f = s.d_hat through a backward-Euler low-pass of time constant tau_d (exact
     pass-through when tau_d = 0), dropped in the no-compensation mode; then the limits.
     The one implementation of (10). Returns False when the command is not finite.
     """
     comp = 0.0 if p.mode == MODE_NO_COMPENSATION else 1.0
     x, v, d_hat, d_f, err, err_dot = s.estimates, s.work[1], s.d_hat, s.d_hat_filtered, s.e, s.e_dot
-    A_p, A_v, Kp, Kd, tau = p.A_p, p.A_v, p.Kp, p.Kd, p.tau_d
+    A_p, A_v, Kp, Kd, tau, d0 = p.A_p, p.A_v, p.Kp, p.Kd, p.tau_d, p.d0
     for i in range(3):
         c = dt / (tau[i] + dt)
         d_f[i] += c * (d_hat[i] - d_f[i])
@@ -182,7 +184,7 @@ def compensating_law(p, s, ref, dt):
         ed = ref[1, i] - x[1, i]
         err[i] = e
         err_dot[i] = ed
-        model = 0.0
+        model = d0[i]
         for j in range(3):
             model += A_p[i, j] * x[0, j] + A_v[i, j] * x[1, j]
         v[i] = -comp * d_f[i] - model + ref[2, i] + Kp[i] * e + Kd[i] * ed
@@ -202,6 +204,8 @@ def _compensating_update(p, s, xi, ua, ref, t):
         for i in range(3):
             x[r, i] = xi[r, i] + (q_next[r, i] if aware else 0.0)
     uncertainty_estimate(x, ua, p.A_p, p.A_v, p.B, p.mode != MODE_LITERAL, s.d_hat)
+    for i in range(3):  # the uncertainty beyond the affine model's constant term
+        s.d_hat[i] -= p.d0[i]
     if not compensating_law(p, s, ref, dt):
         return NONFINITE_COMMAND
     if aware:  # commit q only once the step has succeeded
@@ -296,7 +300,7 @@ def _smc_update(p, s, xi, ua, ref, t):
             sat = 1.0 if sat > 1.0 else (-1.0 if sat < -1.0 else sat)
         else:
             sat = 1.0 if sv > 0.0 else (-1.0 if sv < 0.0 else 0.0)
-        model = 0.0
+        model = p.d0[i]
         for j in range(3):
             model += p.A_p[i, j] * xi[0, j] + p.A_v[i, j] * xi[1, j]
         v[i] = ref[2, i] + p.lam[i] * ed - model + p.K[i] * sat
@@ -381,6 +385,8 @@ def adrc_step(prm, st, y, t, ref, ua):
         v[i] = ref[2, i] + p.Kp[i] * e + p.Kd[i] * (ref[1, i] - z[1, i]) - z[2, i]
     # z3 is the estimate of P'' - B u: (9) without the input term gives d_hat
     uncertainty_estimate(z, ua, p.A_p, p.A_v, p.B, False, s.d_hat)
+    for i in range(3):
+        s.d_hat[i] -= p.d0[i]
     if not _command(p, s, v, dt):
         return NONFINITE_COMMAND
     s.t = t

@@ -5,7 +5,7 @@ Surface and law, per axis (e = P_r - xi1, e' = P_r' - xi2):
 .. math::
 
     s = \\dot e + \\Lambda e, \\qquad
-    u = B^{-1}\\left[\\ddot P_r + \\Lambda \\dot e - A_p \\xi_1 - A_v \\xi_2
+    u = B^{-1}\\left[\\ddot P_r + \\Lambda \\dot e - A_p \\xi_1 - A_v \\xi_2 - d_0
         + K\\,\\mathrm{sat}(s / \\phi)\\right]
 
 so that s' = -K sat(s / phi) - d: with K > |d| every s reaches the layer |s| <= phi in finite time

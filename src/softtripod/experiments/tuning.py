@@ -113,7 +113,8 @@ CONTROLLER_SPACES: dict[str, tuple[Param, ...]] = {
     "adrc": (Param("settling_time_s", 0.15, 1.5),            # s
              Param("observer_ratio", 2.0, 20.0)),            # observer / controller bandwidth
     "smc": (Param("settling_time_s", 0.15, 1.5),             # s, surface slope
-            Param("disturbance_bound", 50.0, 5000.0),        # mm/s^2, switching gain
+            Param("disturbance_bound", 50.0, 50000.0),       # mm/s^2, switching gain (covers the
+                                                             # |d0| of 2.4e4 a linear model would leave)
             Param("error_tolerance_mm", 0.05, 2.0)),         # mm, boundary layer
 }
 #: Differentiator method -> its tuned parameters (keys inside the table's ``differentiator``).

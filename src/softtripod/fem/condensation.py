@@ -169,10 +169,11 @@ def condense_details(plant_or_tripod, u0=None) -> Condensation:
     A_p = -M_inv @ K_P
     A_v = -M_inv @ D_P
     B = M_inv @ K_P @ S
-    nominal = NominalModel(A_v=A_v, A_p=A_p, B=B, name="fem-condensed")
     P0 = tripod.top_point(x0)
+    offset = -(A_p @ P0 + B @ u0)
+    nominal = NominalModel(A_v=A_v, A_p=A_p, B=B, name="fem-condensed", d0=offset)
     return Condensation(model=nominal, u0=u0, P0=P0, mass=M_P, damping=D_P, stiffness=K_P,
-                        static_gain=S, offset=-(A_p @ P0 + B @ u0), x0=x0)
+                        static_gain=S, offset=offset, x0=x0)
 
 
 def condense(plant_or_tripod, u0=None) -> NominalModel:

@@ -49,12 +49,13 @@ def fit_nominal_model(P_ddot, P_dot, P, u, name: str = "identified",
     offset : bool
         Also fit a constant d0 (mm/s^2): P'' = A_v P' + A_p P + B u + d0. The constant part of d
         (the weight, the rest position away from the origin) then does not bias A_p and B; d0 is
-        not part of the model (2) and is left to the closed-loop estimate of d.
+        kept in the returned (affine) model, so every law that uses the model holds the rest pose
+        without leaving it to the closed-loop estimate of d (at rest A_p P0 + d0 = 0).
 
     Returns
     -------
     model : NominalModel
-        A_v (1/s), A_p (1/s^2), B (mm/(s^2 rad)).
+        A_v (1/s), A_p (1/s^2), B (mm/(s^2 rad)) and, with ``offset``, d0 (mm/s^2).
     info : dict
         ``regressor_condition`` (condition number of the scaled regressor matrix, dimensionless),
         ``rank`` and ``offset_mm_s2`` (d0 as a list, or None).
@@ -85,7 +86,8 @@ def fit_nominal_model(P_ddot, P_dot, P, u, name: str = "identified",
         raise SingularMatrixError(f"The regressors [P', P, u] of {owner} have rank {rank} < {X.shape[1]}: "
                                   "the input does not excite every direction")
     theta = theta_s / scale[:, None]
-    model = NominalModel(A_v=theta[0:3].T, A_p=theta[3:6].T, B=theta[6:9].T, name=name)
+    model = NominalModel(A_v=theta[0:3].T, A_p=theta[3:6].T, B=theta[6:9].T, name=name,
+                         d0=theta[9] if offset else None)
     return model, {"regressor_condition": cond, "rank": int(rank),
                    "offset_mm_s2": theta[9].tolist() if offset else None}
 
@@ -240,9 +242,7 @@ def identify(t, P, u, method: str = "homd", differentiator: dict | None = None, 
     P_hat, P_dot, P_ddot = D[:, 0], D[:, 1], D[:, 2]
     model, info = fit_nominal_model(P_ddot[train], P_dot[train], P_hat[train], u[train], name=name,
                                     offset=offset)
-    predicted = model.acceleration(P_hat, P_dot, u)
-    if offset:
-        predicted = predicted + np.asarray(info["offset_mm_s2"])
+    predicted = model.acceleration(P_hat, P_dot, u)   # d0 included
     r2_train = r_squared(P_ddot[train], predicted[train])
     r2_test = r_squared(P_ddot[test], predicted[test]) if n_test > 1 else np.full(3, np.nan)
     d = P_ddot[idx] - predicted[idx]

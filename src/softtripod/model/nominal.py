@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validation import as_matrix
+from .._validation import as_array, as_matrix
 from ..config import load_toml, save_toml
 from ..errors import ConfigError, SingularMatrixError
 
@@ -36,7 +36,7 @@ MAX_CONDITION = 1e8
 
 @dataclasses.dataclass(frozen=True)
 class NominalModel:
-    """P'' = A_v P' + A_p P + B u (paper (2), with A_p1 -> A_v and A_p2 -> A_p).
+    """P'' = A_v P' + A_p P + B u + d0 (paper (2), with A_p1 -> A_v and A_p2 -> A_p; affine).
 
     Parameters
     ----------
@@ -48,6 +48,13 @@ class NominalModel:
         Input matrix, mm/(s^2 rad); must be invertible (the controller (10) uses B^-1).
     name : str
         Where the model comes from ("paper", "identified", "fem-condensed", ...).
+    d0 : array_like, shape (3,), optional
+        Constant term, mm/s^2 (default zero: the paper's linear (2)). P is measured from the base,
+        not from the rest pose, so at rest (P' = 0, u = 0) P'' = 0 needs A_p P0 + d0 = 0: a model
+        of the kit without d0 asks for a command that holds P0 = 0, and every law that uses the
+        model (10, SMC, and (10) without d-hat above all) inherits that bias. The identification
+        fits d0 beside the matrices and the FEM condensation computes it (-A_p P0 - B u0); the
+        laws add it to the model's prediction, so d-hat of (9) is the uncertainty beyond it.
 
     Raises
     ------
@@ -61,6 +68,7 @@ class NominalModel:
     A_p: np.ndarray
     B: np.ndarray
     name: str = "custom"
+    d0: np.ndarray | None = None
 
     def __post_init__(self):
         owner = "NominalModel"
@@ -68,6 +76,9 @@ class NominalModel:
             arr = as_matrix(getattr(self, field), field, owner).copy()
             arr.setflags(write=False)
             object.__setattr__(self, field, arr)
+        d0 = np.zeros(3) if self.d0 is None else as_array(self.d0, "d0", owner, (3,)).copy()
+        d0.setflags(write=False)
+        object.__setattr__(self, "d0", d0)
         cond = self.condition_number
         if not math.isfinite(cond) or cond > MAX_CONDITION:
             raise SingularMatrixError(
@@ -97,9 +108,24 @@ class NominalModel:
                    B=np.asarray(PAPER_B_PER_DEG) * (180.0 / math.pi), name="paper")
 
     def acceleration(self, P, P_dot, u) -> np.ndarray:
-        """Nominal P'' (mm/s^2) from P (mm), P' (mm/s) and u (rad); each (3,) or stacked (N, 3)."""
+        """Nominal P'' (mm/s^2) from P (mm), P' (mm/s) and u (rad); each (3,) or stacked (N, 3).
+
+        Includes the constant d0."""
         P, P_dot, u = np.asarray(P, float), np.asarray(P_dot, float), np.asarray(u, float)
-        return P_dot @ self.A_v.T + P @ self.A_p.T + u @ self.B.T
+        return P_dot @ self.A_v.T + P @ self.A_p.T + u @ self.B.T + self.d0
+
+    @property
+    def is_affine(self) -> bool:
+        """Whether the model has a nonzero constant term d0."""
+        return bool(np.any(self.d0 != 0.0))
+
+    def rest_command(self, P) -> np.ndarray:
+        """The angles (rad) that hold P (mm) at rest in the model: B u = -(A_p P + d0)."""
+        return -self.B_inv @ (self.A_p @ np.asarray(P, float) + self.d0)
+
+    def with_offset(self, d0) -> "NominalModel":
+        """The same matrices with the constant term ``d0`` (mm/s^2, (3,))."""
+        return dataclasses.replace(self, d0=d0)
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray]:
         """(A, Bs) of x' = A x + Bs u with x = (P, P'): A is 6x6, Bs is 6x3."""
@@ -116,12 +142,16 @@ class NominalModel:
         return np.linalg.eigvals(self.state_space()[0])
 
     def to_dict(self) -> dict:
-        """A TOML-ready dict: ``{"model": {"name", "convention", "A_v", "A_p", "B"}}``."""
-        return {"model": {
+        """A TOML-ready dict: ``{"model": {"name", "convention", "A_v", "A_p", "B"[, "d0"]}}``
+        (``d0`` only when nonzero, so a linear model's file is unchanged)."""
+        table = {
             "name": self.name,
-            "convention": "P'' = A_v P' + A_p P + B u + d; P mm, u rad",
+            "convention": "P'' = A_v P' + A_p P + B u + d0 + d; P mm, u rad",
             "A_v": self.A_v.tolist(), "A_p": self.A_p.tolist(), "B": self.B.tolist(),
-        }}
+        }
+        if self.is_affine:
+            table["d0"] = self.d0.tolist()
+        return {"model": table}
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "model") -> "NominalModel":
@@ -129,7 +159,7 @@ class NominalModel:
         table = data.get("model")
         if not isinstance(table, dict):
             raise ConfigError(f"{source}: missing table [model]")
-        unknown = sorted(set(table) - {"name", "convention", "A_v", "A_p", "B"})
+        unknown = sorted(set(table) - {"name", "convention", "A_v", "A_p", "B", "d0"})
         if unknown:
             raise ConfigError(f"{source}: unknown key 'model.{unknown[0]}'")
         for key in ("A_v", "A_p", "B"):
@@ -137,7 +167,7 @@ class NominalModel:
                 raise ConfigError(f"{source}: missing required key 'model.{key}'")
         try:
             return cls(A_v=table["A_v"], A_p=table["A_p"], B=table["B"],
-                       name=str(table.get("name", "custom")))
+                       name=str(table.get("name", "custom")), d0=table.get("d0"))
         except SingularMatrixError:
             raise
         except ValueError as exc:
