@@ -11,6 +11,7 @@ from softtripod.experiments.scenario import Scenario, run_scenario
 from softtripod.experiments.seed_stats import mean_interval, summarise_seeds
 from softtripod.experiments.tuning import (CONTROLLER_SPACES, CostWeights, Param, evaluate_trial, itae,
                                            parameter_space, trial_cost, tune_controllers)
+from softtripod.simulation.metrics import frame_commands, high_frequency_rms
 from softtripod.tuned import load_tuned, resolve_controller_table, save_tuned
 
 SEEDS = [11, 12]
@@ -57,13 +58,16 @@ def test_itae_of_a_known_error():
 
 def test_the_cost_is_itae_plus_weighted_saturation_and_chatter():
     result = run_scenario(Scenario.from_dict({**STEP, "controller": VARIANTS["pid"]}))
-    weights = CostWeights(saturation=7.0, chatter=3.0)
+    weights = CostWeights(saturation=7.0, chatter=3.0, reject_limit_cycle=False)
     terms = trial_cost(result, weights)
     assert terms["itae_mm_s2"] == pytest.approx(itae(result.t, result.error, 0.1))
-    tv = np.abs(np.diff(result.u_cmd, axis=0)).sum(axis=0).mean() / (result.t[-1] - result.t[0])
+    tf, uf = frame_commands(result.t_capture, result.u_cmd)
+    tv = np.abs(np.diff(uf, axis=0)).sum(axis=0).mean() / (tf[-1] - tf[0])
     assert terms["chatter_rad_s"] == pytest.approx(tv) and terms["chatter_rad_s"] > 0
-    assert terms["cost"] == pytest.approx(terms["itae_mm_s2"] + 7.0 * terms["saturated_fraction"]
-                                          + 3.0 * terms["chatter_rad_s"])
+    assert terms["limited_fraction"] >= terms["saturated_fraction"]
+    assert terms["chatter_deg"] == pytest.approx(np.degrees(high_frequency_rms(tf, uf, 5.0, 0.1)))
+    assert terms["cost"] == pytest.approx(terms["itae_mm_s2"] + 7.0 * terms["limited_fraction"]
+                                          + 3.0 * terms["chatter_deg"])
 
 
 def test_the_tuner_improves_on_the_starting_point():

@@ -57,3 +57,55 @@ def test_shape_errors_and_json():
     with pytest.raises(ValueError, match="one sample per time"):
         m.iae([0, 1, 2], [1, 2])
     assert m.to_json_value(math.inf) is None and m.to_json_value(2) == 2.0
+
+
+def test_settling_must_dwell_or_is_censored():
+    t = np.linspace(0.0, 2.0, 2001)
+    err = np.where(t < 1.7, 2.0, 0.1)          # enters the band 0.3 s before the end
+    assert m.settling_time(t, err, 0.5) == pytest.approx(1.7, abs=1e-3)
+    assert m.settling_time(t, err, 0.5, min_dwell_s=0.5) == math.inf
+    assert m.settling_time(t, err, 0.5, min_dwell_s=0.3) == pytest.approx(1.7, abs=1e-3)
+    assert m.recovery_time(t, err, 1.0, 0.5, min_dwell_s=0.5) == math.inf
+    assert m.settling_time(t, np.zeros_like(t), 0.5, min_dwell_s=0.5) == 0.0
+
+
+def _frames(pattern, n=240, rate_hz=120.0):
+    t = np.arange(n) / rate_hz
+    return t, np.column_stack([pattern(t)] * 3)
+
+
+def test_rate_saturation_counts_with_range_saturation():
+    rate = 9.52
+    step = rate / 120.0
+    # the ++--++-- cycle at the rate limit, inside the range: invisible to the range alone
+    t, u = _frames(lambda t: step * np.cumsum(np.where((np.arange(t.size) // 2) % 2 == 0, 1.0, -1.0)))
+    lim = m.limited_fractions(t, u, -1.0, 1.0, rate)
+    assert lim["range"] == 0.0 and lim["rate"] > 0.99 and lim["any"] == lim["rate"]
+    assert m.saturated_fraction(u, -1.0, 1.0) == 0.0
+    # held at the upper limit: range only
+    t, u = _frames(lambda t: np.full(t.size, 1.0))
+    assert m.limited_fractions(t, u, -1.0, 1.0, rate) == {"range": 1.0, "rate": 0.0, "any": 1.0}
+
+
+def test_high_frequency_rms_does_not_saturate_and_ignores_slow_motion():
+    for amp in (0.01, 0.02, 0.04):      # a 30 Hz square wave: its RMS above 5 Hz is its amplitude
+        t, u = _frames(lambda t: amp * np.sign(np.sin(2 * np.pi * 30.0 * t + 0.1)))
+        assert m.high_frequency_rms(t, u, 5.0) == pytest.approx(amp, rel=0.02)
+    t, u = _frames(lambda t: 0.5 * np.sin(2 * np.pi * 1.0 * t) + 0.3 * t)   # 1 Hz and a ramp
+    assert m.high_frequency_rms(t, u, 5.0) < 1e-3
+    t, u = _frames(lambda t: 0.01 * np.sin(2 * np.pi * 20.0 * t))
+    assert m.high_frequency_rms(t, u, 5.0) == pytest.approx(0.01 / np.sqrt(2), rel=0.01)
+
+
+def test_limit_cycle_needs_the_oscillation_at_the_end():
+    rate = 9.52
+    step = rate / 120.0
+    cycle = lambda t: step * np.cumsum(np.where((np.arange(t.size) // 2) % 2 == 0, 1.0, -1.0))  # noqa: E731
+    t, u = _frames(cycle)
+    assert m.limit_cycle(t, u, rate, 5.0)
+    # the same cycle that dies out after 1 s
+    t, u = _frames(lambda t: np.where(t < 1.0, cycle(t), 0.0))
+    assert not m.limit_cycle(t, u, rate, 5.0)
+    # a small dither (0.2 degree) is no limit cycle
+    t, u = _frames(lambda t: np.radians(0.2) * np.sign(np.sin(2 * np.pi * 30.0 * t + 0.1)))
+    assert not m.limit_cycle(t, u, 100.0, 5.0)

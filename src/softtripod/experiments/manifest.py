@@ -28,7 +28,8 @@ CONTROLLERS = ("proposed", "proposed_no_compensation", "pid", "adrc", "smc", "pr
                "proposed_homd", "proposed_hosm")
 #: The metrics of ``metrics.json`` (true P against the reference; None where one does not apply).
 METRICS = ("settling_time_s", "overshoot_mm", "itae_mm_s2", "rms_error_mm", "max_error_mm",
-           "recovery_time_s", "steady_state_error_mm", "saturated_fraction")
+           "recovery_time_s", "steady_state_error_mm", "saturated_fraction", "limited_fraction",
+           "chatter_deg", "limit_cycle")
 
 #: The manifest shipped with the package (package data, :mod:`softtripod.scenarios`).
 DEFAULT_MANIFEST = scenarios.ROOT / "paper" / "reproduce.toml"

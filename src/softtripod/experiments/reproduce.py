@@ -248,19 +248,35 @@ def experiment_metrics(result) -> dict:
     For a permanent mass the recovery time is counted from the moment the mass is added (there is
     no release); for a push, from the release. Settling time, overshoot and the ITAE (from the last
     step, mm s^2, the tuning's measure) apply to step references only, as in
-    :meth:`~softtripod.simulation.record.RunResult.metrics`.
+    :meth:`~softtripod.simulation.record.RunResult.metrics`. Settling and recovery must dwell in
+    the band for :attr:`~softtripod.experiments.protocol.Protocol.dwell_s` (else None: censored).
+    ``saturated_fraction`` counts the control frames at a range limit, ``limited_fraction``
+    those at a range or at the rate limit; ``chatter_deg`` is the command's RMS above
+    :attr:`~softtripod.experiments.protocol.Protocol.chatter_cutoff_hz` from the step (or the
+    start) on, degrees (largest axis); ``limit_cycle`` is 1.0 when the last 0.5 s of the record
+    hold a sustained limit cycle (:func:`~softtripod.simulation.metrics.limit_cycle`), else 0.0.
     """
+    from .protocol import PROTOCOL
     from .scenario import scenario_metrics
-    from .tuning import itae
+    from .tuning import command_metrics, itae
 
     base = scenario_metrics(result)
     out = {key: base.get(key) for key in METRICS}
     meta = result.meta
-    if meta.get("step_times"):
-        out["itae_mm_s2"] = _metrics.to_json_value(itae(result.t, result.error, float(meta["step_times"][-1])))
-    if not meta.get("release_times") and meta.get("disturbance_start_s") is not None:
+    band = meta.get("band_mm", 0.5)
+    steps = meta.get("step_times")
+    if steps:
+        start = float(steps[-1])
+        out["itae_mm_s2"] = _metrics.to_json_value(itae(result.t, result.error, start))
+        out["settling_time_s"] = _metrics.to_json_value(_metrics.settling_time(
+            result.t, result.error, band, start_s=start, min_dwell_s=PROTOCOL.dwell_s))
+    recover_from = (meta.get("release_times") or [None])[-1]
+    if recover_from is None:
+        recover_from = meta.get("disturbance_start_s")
+    if recover_from is not None:
         out["recovery_time_s"] = _metrics.to_json_value(_metrics.recovery_time(
-            result.t, result.error, float(meta["disturbance_start_s"]), meta.get("band_mm", 0.5)))
+            result.t, result.error, float(recover_from), band, min_dwell_s=PROTOCOL.dwell_s))
+    out.update(command_metrics(result, float(steps[-1]) if steps else 0.0))
     return out
 
 

@@ -7,14 +7,19 @@ reproduced in docs/experiments.md). Every trial is ``len(seeds)`` closed-loop ru
 scenario (the step of Fig. 4) that differ only in the sensor-noise seed; its cost is the mean over
 the seeds of
 
-.. math:: J = \\mathrm{ITAE} + w_s\\, f_{sat} + w_c\\, \\overline{|\\dot u|}
+.. math:: J = \\mathrm{ITAE} + w_s\\, f_{lim} + w_c\\, c
 
 with ITAE = :math:`\\int_{t_s}^{T} (t - t_s) \\lVert P - P_r \\rVert dt` (mm s^2, from the step time
-:math:`t_s`), :math:`f_{sat}` the fraction of command samples at a servo limit and
-:math:`\\overline{|\\dot u|}` the command's total variation per second (rad/s, mean of the three
-axes): chatter. The weights are :class:`CostWeights`. A trial whose gains the factory rejects or
-whose run diverges costs :attr:`CostWeights.failure_cost`; so does one whose command chatters
-beyond :attr:`CostWeights.abort_chatter_rad_s`, stopped there: on the FEM tripod a violently
+:math:`t_s`), :math:`f_{lim}` the fraction of control frames with a command at a range limit *or
+moving at the rate limit* (:func:`~softtripod.simulation.metrics.limited_fractions`) and :math:`c`
+the command's RMS above :attr:`~softtripod.experiments.protocol.Protocol.chatter_cutoff_hz`
+(degrees, largest axis; :func:`~softtripod.simulation.metrics.high_frequency_rms`): chatter that
+does not saturate at the rate limit, unlike a total variation. The weights are
+:class:`CostWeights`. A trial whose gains the factory rejects or whose run diverges costs
+:attr:`CostWeights.failure_cost`; so does one that ends in a sustained limit cycle
+(:func:`~softtripod.simulation.metrics.limit_cycle`, a loop a user would reject whatever its
+ITAE), and one whose command's total variation exceeds
+:attr:`CostWeights.abort_chatter_rad_s`, stopped there: on the FEM tripod a violently
 chattering command multiplies the cost of a step up to twentyfold (Newton iterations), and such
 a trial could never win (its chatter term alone is ten times a good trial's cost). The stop depends
 on the simulated signals only, so it is as reproducible as the rest.
@@ -41,10 +46,12 @@ import numpy as np
 
 from ..errors import (ConfigError, NonFiniteError, ParameterError, ResourceLimitError,
                       SofttripodError)
-from ..simulation.metrics import error_norm, saturated_fraction
+from ..simulation import metrics as _m
+from ..simulation.metrics import error_norm
 
 __all__ = ["itae", "Param", "CONTROLLER_SPACES", "DIFFERENTIATOR_SPACES", "CostWeights", "parameter_space",
-           "trial_cost", "evaluate_trial", "ControllerTuning", "Tuning", "tune_controllers"]
+           "command_metrics", "trial_cost", "evaluate_trial", "ControllerTuning", "Tuning",
+           "tune_controllers"]
 
 
 def itae(t, err, start_s: float = 0.0) -> float:
@@ -139,12 +146,11 @@ class CostWeights:
     Parameters
     ----------
     saturation : float
-        mm s^2 per unit fraction of command samples at a servo limit (10: 10 % saturated costs
-        1 mm s^2, about the ITAE of a good 10 mm step, 1.5 mm s^2).
+        mm s^2 per unit fraction of control frames at a range or at the rate limit (10: 10 %
+        limited costs 1 mm s^2, about the ITAE of a good 10 mm step).
     chatter : float
-        mm s^2 per rad/s of command total variation per second (1: a clean 10 mm step on the FEM
-        tripod, arms moving 0.6 rad and the noise-driven dither, scores about 0.8 rad/s;
-        chattering by a servo degree per frame at 120 Hz is 2 rad/s).
+        mm s^2 per degree of command RMS above the protocol's cutoff (1: (10) on the FEM step
+        scores about 0.6 degree, the PID cycling at the rate limit 3.5 degrees).
     failure_cost : float
         Cost of a trial whose gains are rejected or whose run diverges, mm s^2.
     abort_chatter_rad_s : float
@@ -159,8 +165,12 @@ class CostWeights:
     chatter: float = 1.0
     failure_cost: float = 1000.0
     abort_chatter_rad_s: float = 20.0
+    reject_limit_cycle: bool = True
 
     def __post_init__(self):
+        if not isinstance(self.reject_limit_cycle, bool):
+            raise ConfigError(f"The cost setting 'reject_limit_cycle' must be a bool; got "
+                              f"{self.reject_limit_cycle!r}")
         for name in ("saturation", "chatter", "failure_cost", "abort_chatter_rad_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
@@ -273,6 +283,44 @@ def _with_params(table: dict, point: dict) -> dict:
     return out
 
 
+def command_metrics(result, start_s: float = 0.0, protocol=None) -> dict:
+    """What a user sees in a run's command: limits, chatter, a limit cycle (per control frame).
+
+    Parameters
+    ----------
+    result : RunResult
+        A run (``meta`` with ``u_min``, ``u_max`` and, when known, ``rate_max``).
+    start_s : float
+        Chatter is measured from here (the step), s.
+    protocol : Protocol, optional
+        The thresholds (default :data:`~softtripod.experiments.protocol.PROTOCOL`).
+
+    Returns
+    -------
+    dict
+        ``saturated_fraction`` (frames at a range limit), ``limited_fraction`` (at a range or the
+        rate limit), ``chatter_deg`` (RMS above the cutoff, degrees, largest axis),
+        ``limit_cycle`` (1.0 or 0.0) and ``chatter_rad_s`` (total variation per second, rad/s,
+        mean of the axes; the tuning's abort criterion).
+    """
+    from .protocol import PROTOCOL
+
+    p = PROTOCOL if protocol is None else protocol
+    meta = result.meta
+    tf, uf = _m.frame_commands(result.t_capture, result.u_cmd)
+    rate = meta.get("rate_max")
+    lim = _m.limited_fractions(tf, uf, meta["u_min"], meta["u_max"], rate)
+    span = float(tf[-1] - tf[0]) if tf.size > 1 else 0.0
+    tv = float(np.abs(np.diff(uf, axis=0)).sum(axis=0).mean() / span) if span > 0 else 0.0
+    hf = _m.high_frequency_rms(tf, uf, p.chatter_cutoff_hz, start_s=start_s)
+    cycle = rate is not None and _m.limit_cycle(
+        tf, uf, rate, p.chatter_cutoff_hz, p.limit_cycle_window_s, p.limit_cycle_rate_share,
+        p.limit_cycle_rms_rad)
+    return {"saturated_fraction": _m.to_json_value(lim["range"]),
+            "limited_fraction": _m.to_json_value(lim["any"]), "chatter_deg": math.degrees(hf),
+            "limit_cycle": 1.0 if cycle else 0.0, "chatter_rad_s": tv}
+
+
 def trial_cost(result, weights: CostWeights) -> dict:
     """Cost of one tuning run and its terms (module notes).
 
@@ -286,17 +334,17 @@ def trial_cost(result, weights: CostWeights) -> dict:
     Returns
     -------
     dict
-        ``itae_mm_s2``, ``saturated_fraction``, ``chatter_rad_s`` and ``cost`` (mm s^2).
+        ``itae_mm_s2``, :func:`command_metrics`'s terms and ``cost`` (mm s^2; the failure cost
+        for a sustained limit cycle when ``weights.reject_limit_cycle``).
     """
     steps = result.meta.get("step_times") or (0.0,)
     value = itae(result.t, result.error, float(steps[-1]))
-    sat = saturated_fraction(result.u_cmd, result.meta["u_min"], result.meta["u_max"])
-    span = float(result.t[-1] - result.t[0]) if result.t.size > 1 else 0.0
-    tv = np.abs(np.diff(result.u_cmd, axis=0)).sum(axis=0).mean() if result.t.size > 1 else 0.0
-    chatter = float(tv / span) if span > 0 else 0.0
-    cost = value + weights.saturation * sat + weights.chatter * chatter
-    return {"itae_mm_s2": float(value), "saturated_fraction": float(sat), "chatter_rad_s": chatter,
-            "cost": float(cost)}
+    terms = command_metrics(result, float(steps[-1]))
+    limited = terms["limited_fraction"] or 0.0
+    cost = value + weights.saturation * limited + weights.chatter * terms["chatter_deg"]
+    if terms["limit_cycle"] and weights.reject_limit_cycle:
+        cost = max(cost, weights.failure_cost)
+    return {"itae_mm_s2": float(value), **terms, "cost": float(cost)}
 
 
 def _chatter_guard(controller, bound_rad_s: float):
@@ -375,9 +423,22 @@ def evaluate_trial(item: dict) -> dict:
             raise NonFiniteError(f"non-finite cost {out}")
     except (SofttripodError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         # The base scenario was checked before the tuning: what fails now is these parameters.
-        return {"itae_mm_s2": None, "saturated_fraction": None, "chatter_rad_s": None,
-                "cost": weights.failure_cost, "failure": f"{type(exc).__name__}: {exc}"}
+        return {**{k: None for k in _TERMS}, "cost": weights.failure_cost,
+                "failure": f"{type(exc).__name__}: {exc}"}
+    if out["limit_cycle"] and weights.reject_limit_cycle:
+        return {**out, "failure": "sustained limit cycle in the last "
+                                  f"{_protocol().limit_cycle_window_s:g} s (rejected)"}
     return {**out, "failure": None}
+
+
+#: The cost terms of a trial (tuning.json, tuned.toml's [tuning.result]).
+_TERMS = ("itae_mm_s2", "saturated_fraction", "limited_fraction", "chatter_deg", "limit_cycle",
+          "chatter_rad_s")
+
+
+def _protocol():
+    from .protocol import PROTOCOL
+    return PROTOCOL
 
 
 @dataclasses.dataclass
@@ -455,7 +516,9 @@ class Tuning:
                 "seeds": list(self.seeds), "sampler": "optuna.samplers.TPESampler",
                 "optuna_version": optuna.__version__, "sampler_seed": self.sampler_seed,
                 "batch_size": self.batch_size,
-                "cost": "ITAE (mm s^2) + saturation * fraction at a limit + chatter * mean |du/dt| (rad/s)",
+                "cost": "ITAE (mm s^2) + saturation * fraction of frames at a range or rate limit "
+                        "+ chatter * command RMS above the cutoff (deg); a sustained limit cycle "
+                        "costs the failure cost",
                 "weights": dataclasses.asdict(self.weights), "result": cost}
         return {"tuning": meta, "controllers": self.tables()}
 
@@ -588,7 +651,7 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
             cost = float(np.mean([r["cost"] for r in runs]))
             entry["study"].tell(trial, cost)
             terms = {k: (None if any(r[k] is None for r in runs) else float(np.mean([r[k] for r in runs])))
-                     for k in ("itae_mm_s2", "saturated_fraction", "chatter_rad_s")}
+                     for k in _TERMS}
             entry["history"].append({"params": point, "cost": cost, "terms": terms,
                                      "failures": sum(r["failure"] is not None for r in runs),
                                      "failure": next((r["failure"] for r in runs if r["failure"]), None)})

@@ -309,7 +309,7 @@ def _meta(dt, L, control_rate_hz, timing, frames, dropped, u_feedback, servo, re
     return {"dt_s": dt, "latency_steps": L, "control_rate_hz": control_rate_hz,
             "rate_hz": timing.rate_hz, "frames": frames, "frames_dropped": dropped,
             "u_feedback": u_feedback, "u_min": servo.config.u_min, "u_max": servo.config.u_max,
-            "step_times": reference.step_times(), "duration_s": timing.duration_s,
+            "rate_max": servo.config.rate_max_rad_s, "step_times": reference.step_times(), "duration_s": timing.duration_s,
             "engine": engine}
 
 
