@@ -94,7 +94,8 @@ def test_reproduce_writes_metrics_logs_figures_and_report(plan, tmp_path):
     assert (out / "runs" / "tracking" / "proposed.seed2.csv").exists()
     report = (out / "report.md").read_text()
     for text in ("The paper's claims", "![Fig. 4", "Identification of the nominal model",
-                 "Tuning of every controller", "| step_y | proposed |", "as in the paper", " +- "):
+                 "Tuning of every controller", "| step_y | proposed |", "as in the paper", "(no 95 % CI)",
+                 "Sampled-data margin check", "Decision rule"):
         assert text in report
     html = (out / "report.html").read_text()
     assert '<img src="figures/fig4.png"' in html

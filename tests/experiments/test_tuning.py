@@ -257,3 +257,33 @@ def test_mean_interval_and_seed_summary():
     means, intervals = summarise_seeds({"step": {"pid": [{"a": 1.0, "b": None}, {"a": 3.0, "b": 2.0}]}})
     assert means == {"step": {"pid": {"a": 2.0, "b": None}}}
     assert intervals["step"]["pid"]["b"]["n"] == 1
+
+
+def test_repeated_tuning_on_a_step_and_a_push_shows_its_spread_and_convergence():
+    from softtripod.experiments.tuning import best_so_far, tune_repeated
+
+    push = {**copy.deepcopy(STEP), "name": "push",
+            "reference": {"kind": "constant", "relative": True, "point_mm": [0.0, 0.0, 0.0]},
+            "disturbance": [{"type": "push", "start_s": 0.3, "duration_s": 0.3,
+                             "force_mN": [0.0, -300.0, 0.0], "leg": 1, "position": 0.8}]}
+    items = []
+
+    def counting_map(fn, batch):
+        batch = list(batch)
+        items.extend(b["scenario"]["name"] for b in batch)
+        return list(map(fn, batch))
+
+    rep = tune_repeated([copy.deepcopy(STEP), push], [None, None], {"pid": VARIANTS["pid"]},
+                        budget=3, seeds=SEEDS, sampler_seeds=[0, 1], batch_size=3, map_fn=counting_map)
+    # every trial runs both cases on both seeds, for both sampler seeds
+    assert items.count("step") == items.count("push") == 3 * 2 * 2
+    spread = rep.spread()["pid"]
+    assert spread["sampler_seeds"] == [0, 1] and len(spread["curves"]) == 2
+    for curve in spread["curves"]:
+        assert len(curve) == 3 and all(b <= a for a, b in zip(curve, curve[1:]))
+    best = rep.best().controllers["pid"]
+    assert best.cost == min(spread["best_mm_s2"])
+    assert best.history[0]["params"]["settling_time_s"] == 0.9     # both start from the table
+    assert best_so_far([3.0, 4.0, 1.0, 2.0]) == [3.0, 3.0, 1.0, 1.0]
+    with pytest.raises(ConfigError, match="step reference"):
+        tune_repeated([{**push, "disturbance": []}], None, {"pid": VARIANTS["pid"]}, 2, SEEDS, [0])

@@ -63,8 +63,12 @@ def run(args: argparse.Namespace) -> int:
     rep = reproduce(args.out, quick=args.quick, manifest_path=args.manifest, jobs=args.workers,
                     show_progress=not args.no_progress, experiments=args.experiments,
                     force=args.force, plant_kind=args.plant, scheduler=args.scheduler)
-    for result in evaluate_claims(rep.metrics):
-        verdict = "not run" if result.holds is None else ("holds" if result.holds else "does not hold")
-        print(f"{result.claim.key:>18}: {fmt(result.measured):>8} (bound {fmt(result.claim.bound)}) {verdict}")
+    for result in evaluate_claims(rep.runs or rep.metrics):   # the report's rule (claims.py)
+        iv = result.interval
+        ci = f"[{fmt(iv['low'])}, {fmt(iv['high'])}]" if iv else ""
+        sign = ">=" if result.claim.at_least else "<="
+        print(f"{result.claim.key:>18}: median {fmt(iv.get('median') if iv else None):>8} {ci:<18} "
+              f"(bound {sign} {fmt(result.claim.bound)}, {result.within}/{result.n} within) "
+              f"{result.verdict}")
     print(f"report: {rep.out_dir / 'report.md'} ({rep.wall_s:.0f} s)")
     return 0

@@ -120,8 +120,8 @@ class PIDConfig:
 
     Parameters
     ----------
-    settling_time_s, damping, alpha, band, filter_ratio
-        Rule :func:`pid_gains_from_settling` (s, dimensionless, relative, relative, N).
+    settling_time_s, damping, alpha, band, filter_ratio, min_filter_s
+        Rule :func:`pid_gains_from_settling` (s, dimensionless, relative, relative, N, s).
     Kp, Ki, Kd, tau_f, tracking_time_s : float or 3 floats, optional
         Explicit values (1/s^2, 1/s^3, 1/s, s, s), overriding the rule.
     u_min, u_max : float or 3 floats
@@ -136,6 +136,7 @@ class PIDConfig:
     alpha: float = 1.0
     band: float = 0.02
     filter_ratio: float = 10.0
+    min_filter_s: float = 0.0
     Kp: Axis | None = None
     Ki: Axis | None = None
     Kd: Axis | None = None
@@ -148,7 +149,7 @@ class PIDConfig:
     def __post_init__(self):
         _positive(self, ("settling_time_s", "damping", "alpha", "band", "filter_ratio", "Kp",
                          "tau_f", "tracking_time_s"))
-        _positive(self, ("Ki", "Kd"), allow_zero=True)
+        _positive(self, ("Ki", "Kd", "min_filter_s"), allow_zero=True)
         if not self.band < 1:
             raise ParameterError(f"'band' must be in (0, 1); got {self.band!r}")
         _limits_check(self)
@@ -304,7 +305,7 @@ def build_controller(table: dict, model: NominalModel, rate_hz: float,
             d_filter_s=cfg.d_filter_s, input_aware=cfg.input_aware, **limits)
     elif kind == "pid":
         rule = pid_gains_from_settling(cfg.settling_time_s, cfg.damping, cfg.alpha, cfg.band,
-                                       cfg.filter_ratio)
+                                       cfg.filter_ratio, cfg.min_filter_s)
         kp, ki, kd = _pick(cfg.Kp, rule["Kp"]), _pick(cfg.Ki, rule["Ki"]), _pick(cfg.Kd, rule["Kd"])
         tau = _pick(cfg.tau_f, rule["tau_f"])
         tt = cfg.tracking_time_s if cfg.tracking_time_s is not None else (

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import check_in_range, check_positive
+from .._validation import check_in_range, check_nonnegative, check_positive
 from ..errors import ParameterError, UnstableGainsError
 from ..model.checks import require_nominal_model
 from . import kernels as K
@@ -34,7 +34,7 @@ __all__ = ["PIDController", "pid_gains_from_settling"]
 
 
 def pid_gains_from_settling(settling_time_s, damping=1.0, alpha=1.0, band: float = 0.02,
-                            filter_ratio: float = 10.0) -> dict[str, np.ndarray]:
+                            filter_ratio: float = 10.0, min_filter_s: float = 0.0) -> dict[str, np.ndarray]:
     """PID gains for the B^-1-decoupled nominal plant by pole placement (see the module notes).
 
     Parameters
@@ -49,6 +49,10 @@ def pid_gains_from_settling(settling_time_s, damping=1.0, alpha=1.0, band: float
         Settling band, relative (0.02 = 2 %).
     filter_ratio : float
         N in tau_f = Td / N (derivative filter).
+    min_filter_s : float
+        Floor on tau_f, s (>= 0): a derivative filter shorter than two or three sampling periods
+        passes the measurement noise at the frame rate to the command (a PID tuned to a
+        one-frame filter cycles at the servo's rate limit on the FEM tripod).
 
     Returns
     -------
@@ -64,11 +68,13 @@ def pid_gains_from_settling(settling_time_s, damping=1.0, alpha=1.0, band: float
     alpha = check_positive(alpha, "alpha", owner)
     band = check_in_range(band, "band", owner, 0.0, 1.0, closed=False)
     n = check_positive(filter_ratio, "filter_ratio", owner)
+    floor = check_nonnegative(min_filter_s, "min_filter_s", owner)
     w = np.array([_normalised_settling(float(z), band) for z in zeta]) / ts
     kd = (2 * zeta + alpha) * w
     kp = (1 + 2 * zeta * alpha) * w ** 2
     ki = alpha * w ** 3
-    return {"Kp": kp, "Ki": ki, "Kd": kd, "tau_f": kd / (n * kp), "tracking_time_s": np.sqrt(kd / ki)}
+    return {"Kp": kp, "Ki": ki, "Kd": kd, "tau_f": np.maximum(kd / (n * kp), floor),
+            "tracking_time_s": np.sqrt(kd / ki)}
 
 
 class PIDController(LimitedController):

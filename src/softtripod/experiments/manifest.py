@@ -11,6 +11,7 @@ values raise :class:`~softtripod.errors.ConfigError` naming the dotted key.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -89,6 +90,12 @@ class TuningSpec:
     ----------
     experiment : str
         The experiment whose scenario is the tuning case (the step of Fig. 4).
+    cases : list of str
+        Further experiments every trial also runs (e.g. the push: a disturbance case), its cost
+        being the mean over all cases and seeds.
+    sampler_seeds : list of int, optional
+        Repeat the whole tuning with each of these sampler seeds (its own spread; the best per
+        variant is kept); default: ``[sampler_seed]``.
     budget : int
         Trials per controller (the same for all; >= 2).
     seeds : list of int
@@ -102,6 +109,8 @@ class TuningSpec:
     """
 
     experiment: str = "step_y"
+    cases: list[str] = dataclasses.field(default_factory=list)
+    sampler_seeds: list[int] | None = None
     budget: int = 8
     seeds: list[int] = dataclasses.field(default_factory=lambda: [11, 12])
     sampler_seed: int = 0
@@ -113,6 +122,13 @@ class TuningSpec:
 
         if self.experiment not in EXPERIMENTS:
             raise ParameterError(f"'experiment' must be one of {', '.join(EXPERIMENTS)}; got {self.experiment!r}")
+        bad = [c for c in self.cases if c not in EXPERIMENTS or c == self.experiment]
+        if bad:
+            raise ParameterError(f"'cases' must name other experiments of {', '.join(EXPERIMENTS)}; "
+                                 f"got {bad[0]!r}")
+        if self.sampler_seeds is not None and (not self.sampler_seeds or min(self.sampler_seeds) < 0
+                                               or len(set(self.sampler_seeds)) != len(self.sampler_seeds)):
+            raise ParameterError(f"'sampler_seeds' must hold distinct seeds >= 0; got {self.sampler_seeds!r}")
         if self.budget < 2:
             raise ParameterError(f"'budget' must be >= 2; got {self.budget!r}")
         if len(set(self.seeds)) < 2 or min(self.seeds) < 0:
@@ -210,13 +226,27 @@ class ExperimentSpec:
         Names of ``[controllers]`` tables.
     figure : str
         What it reproduces ("Fig. 4", ...), for the report.
+    targets_mm : list of [x, y, z], optional
+        Set-points of a step experiment (mm, relative to P at rest), one per evaluation seed in
+        turn (seed i of the mode's list gets target i modulo their number): the claim is then
+        about a target drawn from the zone, not about one point. Each is checked against the
+        static workspace in the report.
     """
 
     scenario: str
     controllers: list[str]
     figure: str = ""
+    targets_mm: list[list[float]] | None = None
 
     def __post_init__(self):
+        if self.targets_mm is not None:
+            ok = bool(self.targets_mm) and all(
+                isinstance(p, (list, tuple)) and len(p) == 3 and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in p) for p in self.targets_mm)
+            if not ok:
+                raise ParameterError(f"'targets_mm' must be a non-empty list of [x, y, z] in mm; "
+                                     f"got {self.targets_mm!r}")
         bad = [n for n in self.controllers if n not in CONTROLLERS]
         if bad:
             raise ParameterError(f"'controllers' names unknown controller {bad[0]!r} "

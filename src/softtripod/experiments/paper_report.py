@@ -19,7 +19,43 @@ from .manifest import EXPERIMENTS, METRICS
 from .report import fmt, metrics_table, write_report
 
 __all__ = ["estimator_ranking", "headline", "report_blocks", "write_paper_report",
-           "tuned_parameters_table", "intervals_table"]
+           "tuned_parameters_table", "intervals_table", "claims_table", "DECISION_RULE"]
+
+#: The decision rule in words (report, README, docs/experiments.md "Protocol").
+DECISION_RULE = ("Decision rule, fixed before the run (softtripod.experiments.protocol): over the "
+                 "evaluation seeds, the median of each run's value (a settling or recovery time not "
+                 "reached, with a 0.5 s dwell, within the record is censored: +inf) with its "
+                 "distribution-free 95 % interval; a claim holds when the interval is within the "
+                 "bound, fails when it lies entirely beyond it, and is undecided otherwise. "
+                 "'within' counts the seeds within the bound, with its exact (Clopper-Pearson) "
+                 "95 % interval. Only the step's about 0.4 s, the PID's about 1 s and their ratio "
+                 "of about 2.5 are the paper's own numbers; every other bound is ours.")
+
+
+def _interval_cell(interval: dict) -> str:
+    if not interval:
+        return "-"
+    return f"{fmt(interval['median'])} [{fmt(interval['low'])}, {fmt(interval['high'])}]"
+
+
+def claims_table(results) -> tuple[list, list]:
+    """Header and rows of the claims: the paper's number and our bound in separate columns.
+
+    Parameters
+    ----------
+    results : sequence of ClaimResult
+        From :func:`~softtripod.experiments.claims.evaluate_claims`.
+    """
+    rows = []
+    for r in results:
+        c = r.claim
+        bound = ("" if c.source == "paper" else "ours: ") + ((">= " if c.at_least else "<= ") + fmt(c.bound))
+        within = (f"{r.within}/{r.n} [{fmt(r.within_interval[0], 2)}, {fmt(r.within_interval[1], 2)}]"
+                  if r.n else "-")
+        rows.append([c.statement, c.paper_value or "none", bound, _interval_cell(r.interval),
+                     within, r.verdict])
+    return (["claim", "the paper's own number", "bound", "median [95 % CI]", "within bound [95 % CI]",
+             "verdict"], rows)
 
 _ESTIMATORS = ("proposed_high_gain", "proposed_homd", "proposed_hosm", "adrc")
 
@@ -136,13 +172,14 @@ def _reach_blocks(rep) -> list:
     blocks = [("h", 2, "The references against the static workspace")]
     if "error" in reach:
         return blocks + [("p", f"Not computed: {reach['error']}")]
-    rows = [[exp, str(r["targets"]), str(r["reachable"]), fmt(r["farthest_out_mm"])]
-            for exp, r in reach.items()]
+    rows = [[exp, str(r["targets"]), str(r["reachable"]), fmt(r["farthest_out_mm"]),
+             fmt(r.get("rms_out_mm"))] for exp, r in reach.items()]
     blocks.append(("p", "Each experiment's set-point (or, for the tracking, its samples every 0.1 s after "
                         "the transient) checked against the FEM tripod's static equilibria within the "
                         "experiment's servo range (softtripod.fem.workspace, docs/fem.md \"Workspace\"): "
                         "a target out of reach cannot be held by any controller."))
-    blocks.append(("table", ["experiment", "targets", "statically reachable", "farthest out (mm)"], rows))
+    blocks.append(("table", ["experiment", "targets", "statically reachable", "farthest out (mm)",
+                             "RMS distance out (mm): the floor under any RMS error"], rows))
     return blocks
 
 
@@ -167,11 +204,32 @@ def tuned_parameters_table(tuned: dict) -> tuple[list, list]:
         rows.append([name, table["kind"] + (f" ({method})" if method else ""),
                      ", ".join(f"{k} = {fmt(v)}" for k, v in values.items()),
                      fmt(cost.get("initial_mm_s2")), fmt(cost.get("best_mm_s2")),
-                     fmt(cost.get("itae_mm_s2")), fmt(cost.get("saturated_fraction")),
-                     fmt(cost.get("chatter_rad_s"))])
+                     fmt(cost.get("itae_mm_s2")),
+                     fmt(cost.get("limited_fraction", cost.get("saturated_fraction"))),
+                     fmt(cost.get("chatter_deg"))])
     header = ["variant", "kind", "tuned parameters (s, mm/s^3, mm/s^2, mm)", "cost at start (mm s^2)",
-              "tuned cost (mm s^2)", "ITAE (mm s^2)", "saturated", "chatter (rad/s)"]
+              "tuned cost (mm s^2)", "ITAE (mm s^2)", "at a range or rate limit", "chatter (deg RMS above cutoff)"]
     return header, rows
+
+
+def _margin_blocks(rep) -> list:
+    margins = getattr(rep, "margins", None)
+    if not margins:
+        return []
+    blocks = [("h", 2, "Sampled-data margin check of every tuned controller")]
+    if "error" in margins:
+        return blocks + [("p", f"Not computed: {margins['error']}")]
+    blocks.append(("p", "The tuning case rerun with one more frame of motion-capture latency and the "
+                        "servo's lag doubled (softtripod.experiments.margins): a controller passes when "
+                        "it neither diverges nor ends in a sustained limit cycle and ends within three "
+                        "bands of the target."))
+    rows = [[name, "yes" if m["passes"] else "no", fmt(m.get("final_error_mm")),
+             "-" if m.get("limit_cycle") is None else ("yes" if m["limit_cycle"] else "no"),
+             fmt(m.get("limited_fraction")), fmt(m.get("chatter_deg")), m.get("failure") or ""]
+            for name, m in margins.items()]
+    blocks.append(("table", ["variant", "passes", "final error (mm)", "limit cycle",
+                             "at a range or rate limit", "chatter (deg)", "failure"], rows))
+    return blocks
 
 
 def _tuning_blocks(rep) -> list:
@@ -190,9 +248,9 @@ def _tuning_blocks(rep) -> list:
     blocks.append(("p", f"Every variant {source}: the same optimiser ({meta.get('sampler', '?')}, seed "
                         f"{meta.get('sampler_seed', '?')}), the same budget ({meta.get('budget', '?')} trials "
                         f"of {meta.get('runs_per_trial', '?')} runs, noise seeds {meta.get('seeds', '?')}), the "
-                        f"same cost on the same case ({meta.get('case', '?')}): ITAE + "
-                        f"{fmt(weights.get('saturation'))} x fraction of samples at a servo limit + "
-                        f"{fmt(weights.get('chatter'))} x mean |du/dt| (rad/s). Scored below on other "
+                        f"same cost on the same case ({meta.get('case', '?')}): {meta.get('cost', '?')}; "
+                        f"weights {fmt(weights.get('saturation'))} and {fmt(weights.get('chatter'))}. "
+                        "Scored below on other "
                         f"seeds ({', '.join(map(str, rep.seeds))}) and on the other experiments."))
     header, rows = tuned_parameters_table(tuned)
     blocks.append(("table", header, rows))
@@ -200,10 +258,11 @@ def _tuning_blocks(rep) -> list:
 
 
 def intervals_table(intervals: dict, metric_names, experiments=None) -> tuple[list, list]:
-    """(header, rows): each metric as "mean +- 95 % half-width" over the seeds, per run.
+    """(header, rows): each metric as "median [95 % CI]" over the seeds, per run.
 
-    A metric that some seeds lack (a run that did not settle or failed) shows the count of seeds
-    that have it, e.g. "0.62 +- 0.05 (3/5)".
+    A settling or recovery time that some seeds lack (not settled with the dwell) is censored
+    and counted, e.g. "0.62 [0.55, inf] (2/10 censored)"; with fewer than 6 seeds no 95 % interval
+    exists. Summaries without a median (older files) show "mean +- 95 % half-width".
 
     Parameters
     ----------
@@ -216,6 +275,12 @@ def intervals_table(intervals: dict, metric_names, experiments=None) -> tuple[li
         Rows' experiments, in order (default: the mapping's).
     """
     def cell(stat) -> str:
+        med = (stat or {}).get("median")
+        if med is not None:
+            text = fmt(med["median"])
+            text += (f" [{fmt(med['low'])}, {fmt(med['high'])}]" if med["coverage"] is not None
+                     else " (no 95 % CI)")
+            return text if not med["censored"] else f"{text} ({med['censored']}/{med['n']} censored)"
         if not stat or stat["mean"] is None:
             return "-"
         text = fmt(stat["mean"]) + ("" if stat["half_width"] is None else f" +- {fmt(stat['half_width'], 2)}")
@@ -273,10 +338,11 @@ def report_blocks(rep, figures: dict) -> list:
               ("h", 2, "Headline numbers")]
     blocks += [("p", line) for line in headline(metrics)]
     blocks.append(("h", 2, "The paper's claims against the simulated robot"))
-    rows = [[r.claim.statement, fmt(r.claim.bound), fmt(r.measured),
-             "not run" if r.holds is None else ("yes" if r.holds else "no")] for r in evaluate_claims(metrics)]
-    blocks.append(("table", ["claim", "bound", "measured", "holds"], rows))
-    failing = [r for r in evaluate_claims(metrics) if r.holds is False]
+    results = evaluate_claims(rep.runs or metrics)
+    blocks.append(("p", f"{DECISION_RULE} {len(rep.seeds)} evaluation seeds."))
+    header, rows = claims_table(results)
+    blocks.append(("table", header, rows))
+    failing = [r for r in results if r.verdict == "fails"]
     if failing:
         blocks.append(("p", "Where a claim does not hold, the number above is the honest measurement on the "
                             "simulated robot; docs/experiments.md discusses the reasons (servo resolution and "
@@ -289,12 +355,15 @@ def report_blocks(rep, figures: dict) -> list:
             blocks.append(("img", figures[spec.stem], spec.caption))
     blocks += _identification_blocks(rep)
     blocks += _tuning_blocks(rep)
+    blocks += _margin_blocks(rep)
     blocks += _estimator_blocks(metrics)
     blocks.append(("h", 2, "All runs"))
-    blocks.append(("p", f"Mean +- 95 % confidence half-width (Student's t) over the evaluation seeds "
+    blocks.append(("p", f"Median [distribution-free 95 % interval] over the evaluation seeds "
                         f"{', '.join(map(str, rep.seeds))}; every metric is true P against the reference. "
-                        "(k/n): only k of the n seeds have the metric (the others did not settle or failed). "
-                        "Figures show the first seed."))
+                        "Settling and recovery times need a 0.5 s dwell in the band; a run without one is "
+                        "censored (+inf). limited_fraction: control frames at a range or the rate limit; "
+                        "chatter_deg: the command's RMS above 5 Hz; limit_cycle: 1 when the last 0.5 s "
+                        "hold a sustained limit cycle. Figures show the first seed."))
     header, rows = intervals_table(rep.intervals, METRICS, [e for e in EXPERIMENTS if e in rep.intervals])
     blocks.append(("table", header, rows))
     failures = [(o.experiment, o.controller, o.failure) for runs in rep.outcomes.values()

@@ -175,6 +175,12 @@ class Reproduction:
         half-width and count over the seeds.
     seeds : list of int
         The evaluation seeds.
+    runs : dict
+        ``runs[experiment][controller]``: the per-seed metric dicts (in the order of ``seeds``),
+        what the claims are decided from (:func:`~softtripod.experiments.claims.evaluate_claims`).
+    margins : dict
+        Variant -> :func:`~softtripod.experiments.margins.run_margin`'s result: the sampled-data
+        margin check of every variant that ran (empty when the check was not run or failed).
     """
 
     out_dir: Path
@@ -190,6 +196,8 @@ class Reproduction:
     reach: dict | None = None
     intervals: dict = dataclasses.field(default_factory=dict)
     seeds: list = dataclasses.field(default_factory=list)
+    runs: dict = dataclasses.field(default_factory=dict)
+    margins: dict = dataclasses.field(default_factory=dict)
 
 
 def _merge(base: dict, override: dict) -> dict:
@@ -276,7 +284,8 @@ def experiment_metrics(result) -> dict:
     if recover_from is not None:
         out["recovery_time_s"] = _metrics.to_json_value(_metrics.recovery_time(
             result.t, result.error, float(recover_from), band, min_dwell_s=PROTOCOL.dwell_s))
-    out.update(command_metrics(result, float(steps[-1]) if steps else 0.0))
+    terms = command_metrics(result, float(steps[-1]) if steps else 0.0)
+    out.update({k: v for k, v in terms.items() if k in METRICS})
     return out
 
 
@@ -418,7 +427,7 @@ def _tune_job(manifest: Manifest, names, model_path: str, quick: bool, out_dir: 
         file was loaded instead).
     """
     from ..tuned import load_tuned, save_tuned
-    from .tuning import CostWeights, tune_controllers
+    from .tuning import CostWeights, tune_repeated
 
     spec = manifest.tuning
     mode = manifest.mode(quick)
@@ -429,17 +438,41 @@ def _tune_job(manifest: Manifest, names, model_path: str, quick: bool, out_dir: 
             raise ConfigError(f"{manifest.path(mode.tuned)} has no [controllers.{missing[0]}]")
         save_tuned(load_toml(manifest.path(mode.tuned)), Path(out_dir) / "tuned.toml")
         return {n: tables[n] for n in names}, None
-    scenario = scenario_table(manifest, spec.experiment, None, model_path, quick)
-    base_dir = manifest.path(manifest.experiments[spec.experiment].scenario).parent
-    tuning = tune_controllers(scenario, base_dir, {n: manifest.controllers[n] for n in names},
-                              mode.budget or spec.budget, spec.seeds, spec.sampler_seed,
-                              spec.batch_size, CostWeights(**spec.weights), map_fn=map_fn)
+    cases = [spec.experiment, *spec.cases]
+    scenarios = [scenario_table(manifest, c, None, model_path, quick) for c in cases]
+    dirs = [manifest.path(manifest.experiments[c].scenario).parent for c in cases]
+    sampler_seeds = spec.sampler_seeds or [spec.sampler_seed]
+    repeated = tune_repeated(scenarios, dirs, {n: manifest.controllers[n] for n in names},
+                             mode.budget or spec.budget, spec.seeds, sampler_seeds,
+                             spec.batch_size, CostWeights(**spec.weights), map_fn=map_fn)
+    tuning = repeated.best()
     save_tuned(tuning.to_toml_dict(), Path(out_dir) / "tuned.toml")
+    spread = repeated.spread()
     with atomic_write(Path(out_dir) / "tuning.json") as fh:
         json.dump({name: {"params": t.params, "cost_mm_s2": t.cost, "initial_cost_mm_s2": t.initial_cost,
+                          "sampler_seed": next(s for s, r in repeated.runs.items()
+                                               if r.controllers[name] is t),
+                          "best_so_far_mm_s2": spread[name]["curves"],
+                          "best_per_sampler_seed_mm_s2": spread[name]["best_mm_s2"],
+                          "sampler_seeds": sampler_seeds, "cases": cases,
                           "history": t.history} for name, t in tuning.controllers.items()},
                   fh, indent=2)
     return tuning.tables(), tuning
+
+
+def _margin_job(manifest: Manifest, names, model_path: str, quick: bool, map_fn=map) -> dict:
+    """The sampled-data margin check (:mod:`softtripod.experiments.margins`) of every variant
+    that runs, on the tuning case; a failure of the check itself is recorded, not raised."""
+    from .margins import check_margins
+
+    spec = manifest.tuning
+    scenario = scenario_table(manifest, spec.experiment, None, model_path, quick)
+    base_dir = manifest.path(manifest.experiments[spec.experiment].scenario).parent
+    try:
+        return check_margins(scenario, base_dir, {n: manifest.controllers[n] for n in names},
+                             map_fn=map_fn)
+    except (SofttripodError, ValueError) as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"}
 
 
 def _dedupe_key(spec: RunSpec) -> str:
@@ -532,9 +565,13 @@ def reference_reach(manifest: Manifest, experiments, quick: bool) -> dict | None
         else:
             t = np.array([duration])
         targets = ref.evaluate_many(t)[:, 0]
+        if manifest.experiments[exp].targets_mm:
+            targets = smap.P0 + np.asarray(manifest.experiments[exp].targets_mm, dtype=float)
         checks = check_targets(smap, targets, tuple(sc.servo.range_rad))
+        distances = np.array([c.distance_mm for c in checks])
         out[exp] = {"targets": len(checks), "reachable": sum(c.reachable for c in checks),
-                    "farthest_out_mm": max(c.distance_mm for c in checks)}
+                    "farthest_out_mm": float(distances.max()),
+                    "rms_out_mm": float(np.sqrt(np.mean(distances ** 2)))}
     return out
 
 
@@ -601,6 +638,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     stack = contextlib.ExitStack()
     engine = engine_for(jobs, scheduler)
     futures: dict = {}
+    margins: dict = {}
     tuning = None
     tuning_failure = None
 
@@ -608,6 +646,10 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         # Fresh noise seeds (none a tuning seed); the first one's log keeps the plain name.
         data = scenario_table(evaluated, exp, ctrl, model_path, quick)
         data["run"]["seed"] = seed
+        targets = manifest.experiments[exp].targets_mm
+        if targets:   # the experiment's targets in turn over the seeds
+            point = [float(v) for v in targets[seeds.index(seed) % len(targets)]]
+            data["reference"]["steps"][-1]["point_mm"] = point
         if "seed" in data.get("sensor", {}):
             data["sensor"]["seed"] = seed
         log = f"{ctrl}.csv" if seed == seeds[0] else f"{ctrl}.seed{seed}.csv"
@@ -674,6 +716,9 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
                     record(outcome, key)
                     for twin in waiting.get(key, []):
                         record(duplicate(twin, outcome), key)
+        bar.set_description("margins")
+        margins = _margin_job(evaluated, names, str(model_path), quick,
+                              map if engine is None else engine.map)
     finally:
         with stack:
             if engine is not None:
@@ -693,7 +738,8 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     except (SofttripodError, ValueError) as exc:
         reach = {"error": str(exc)}
     result = Reproduction(out_dir, quick, evaluated, ident, tuning, outcomes, metrics, Path(str(model_path)),
-                          time.perf_counter() - tic, tuning_failure, reach, intervals, seeds)
+                          time.perf_counter() - tic, tuning_failure, reach, intervals, seeds,
+                          per_seed, margins)
     write_paper_report(result)
     return result
 

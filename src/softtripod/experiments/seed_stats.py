@@ -1,9 +1,12 @@
-"""Metrics over noise seeds: the mean and a 95 % confidence interval of each metric.
+"""Metrics over noise seeds: the mean with a t interval, and the median with a distribution-free one.
 
-The interval is Student's t on the seeds' values, mean +- t_{0.975, n-1} s / sqrt(n) (s the sample
-standard deviation): the seeds are independent draws of the sensor noise, the only random part of
-a run. A metric that is None for some seed (a run that did not settle, or failed) has no mean: the
-summary keeps the count of seeds that have it, so "settled in 3 of 5 seeds" stays visible.
+The mean's interval is Student's t on the seeds' values, mean +- t_{0.975, n-1} s / sqrt(n) (s the
+sample standard deviation; it assumes roughly normal values and can reach below zero for a
+skewed, non-negative metric). The median's (:func:`~softtripod.experiments.protocol.median_interval`)
+assumes nothing and is the one the claims are decided with. A settling or recovery time that is
+None for some seed (the run did not settle with the dwell) is censored: +inf in the median, left
+out of the mean; the summary keeps the count of seeds that have it, so "settled in 3 of 5 seeds"
+stays visible.
 """
 
 from __future__ import annotations
@@ -12,7 +15,12 @@ import math
 
 import numpy as np
 
-__all__ = ["mean_interval", "summarise_seeds"]
+from .protocol import median_interval
+
+__all__ = ["mean_interval", "summarise_seeds", "CENSORED_METRICS"]
+
+#: Metrics whose None means "not reached within the record" (right-censored), not "not applicable".
+CENSORED_METRICS = ("settling_time_s", "recovery_time_s")
 
 
 def mean_interval(values, level: float = 0.95) -> dict:
@@ -45,6 +53,11 @@ def mean_interval(values, level: float = 0.95) -> dict:
     return {"mean": mean, "half_width": half, "n": n, "of": len(values)}
 
 
+def _json_safe(interval: dict) -> dict:
+    # metrics_seeds.json is strict JSON: an infinite bound (censored, or no interval) is null
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in interval.items()}
+
+
 def summarise_seeds(runs: dict) -> tuple[dict, dict]:
     """Per-seed metrics to (means, intervals).
 
@@ -57,7 +70,9 @@ def summarise_seeds(runs: dict) -> tuple[dict, dict]:
     -------
     (dict, dict)
         ``means[experiment][controller][metric]``: the mean when every seed has a value, else None;
-        ``intervals[experiment][controller][metric]``: :func:`mean_interval` of the values.
+        ``intervals[experiment][controller][metric]``: :func:`mean_interval` of the values, with
+        ``median``: :func:`~softtripod.experiments.protocol.median_interval` (censored metrics
+        with their None as +inf; None when no seed has the metric).
     """
     means: dict = {}
     intervals: dict = {}
@@ -65,7 +80,13 @@ def summarise_seeds(runs: dict) -> tuple[dict, dict]:
         means[exp], intervals[exp] = {}, {}
         for ctrl, per_seed in by_ctrl.items():
             keys = list(per_seed[0]) if per_seed else []
-            stats_ = {k: mean_interval([m.get(k) for m in per_seed]) for k in keys}
+            stats_ = {}
+            for k in keys:
+                values = [m.get(k) for m in per_seed]
+                stats_[k] = mean_interval(values)
+                if k not in CENSORED_METRICS:
+                    values = [v for v in values if v is not None]
+                stats_[k]["median"] = _json_safe(median_interval(values)) if values else None
             intervals[exp][ctrl] = stats_
             means[exp][ctrl] = {k: (s["mean"] if s["n"] == s["of"] else None) for k, s in stats_.items()}
     return means, intervals

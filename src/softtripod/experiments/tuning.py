@@ -51,7 +51,7 @@ from ..simulation.metrics import error_norm
 
 __all__ = ["itae", "Param", "CONTROLLER_SPACES", "DIFFERENTIATOR_SPACES", "CostWeights", "parameter_space",
            "command_metrics", "trial_cost", "evaluate_trial", "ControllerTuning", "Tuning",
-           "tune_controllers"]
+           "tune_controllers", "best_so_far", "tune_repeated", "RepeatedTuning"]
 
 
 def itae(t, err, start_s: float = 0.0) -> float:
@@ -106,11 +106,14 @@ class Param:
 
 #: Controller kind -> its tuned parameters. Rule parameters, not raw gains: each rule maps its
 #: parameters onto stable gains only (a settling time and a damping ratio place the poles), so no
-#: trial is spent on gains the factory rejects.
+#: trial is spent on gains the factory rejects. Every family starts from the same kind of rule (a
+#: settling time of its dominant closed-loop poles, damping 1 where it has one), and every filter
+#: on a derivative (d_hat's low-pass, the differentiators' epsilon, the PID's tau_f through its
+#: table's ``min_filter_s``) is at least two frames at 120 Hz (1/60 s).
 CONTROLLER_SPACES: dict[str, tuple[Param, ...]] = {
     "proposed": (Param("settling_time_s", 0.15, 1.5),        # s, gains of (10) by pole placement
                  Param("damping", 0.6, 1.5),                 # -
-                 Param("d_filter_s", 0.002, 0.1)),           # s, low-pass on d_hat
+                 Param("d_filter_s", 1.0 / 60.0, 0.1)),      # s, low-pass on d_hat (>= 2 frames)
     "proposed_no_compensation": (Param("settling_time_s", 0.15, 1.5),
                                  Param("damping", 0.6, 1.5)),
     "pid": (Param("settling_time_s", 0.15, 1.5),             # s, dominant pair
@@ -128,9 +131,9 @@ CONTROLLER_SPACES: dict[str, tuple[Param, ...]] = {
 DIFFERENTIATOR_SPACES: dict[str, tuple[Param, ...]] = {
     "hosm": (Param("differentiator.L", 300.0, 10000.0),      # mm/s^3, bound on |P'''|
              ),
-    "high-gain": (Param("differentiator.epsilon", 0.008, 0.1),   # s, from one frame at 120 Hz
+    "high-gain": (Param("differentiator.epsilon", 1.0 / 60.0, 0.1),   # s, from two frames at 120 Hz
                   ),
-    "homd": (Param("differentiator.epsilon", 0.008, 0.1),        # s
+    "homd": (Param("differentiator.epsilon", 1.0 / 60.0, 0.1),        # s, from two frames
              Param("differentiator.alpha", 0.7, 0.98, log=False)),   # homogeneity in (2/3, 1)
 }
 #: Explicit values that override a kind's tuned rule parameters (a table with them cannot be tuned).
@@ -472,6 +475,27 @@ class ControllerTuning:
     space: tuple
     history: list
 
+    @property
+    def best_so_far(self) -> list:
+        """The best cost after each trial (mm s^2): the tuning's convergence curve."""
+        return best_so_far([h["cost"] for h in self.history])
+
+
+def best_so_far(costs) -> list:
+    """Running minimum of a sequence of trial costs (mm s^2): where it flattens, more trials of
+    the same sampler stopped paying.
+
+    Parameters
+    ----------
+    costs : sequence of float
+        Trial costs in the order they were run.
+    """
+    out, best = [], math.inf
+    for c in costs:
+        best = min(best, float(c))
+        out.append(best)
+    return out
+
 
 @dataclasses.dataclass
 class Tuning:
@@ -547,10 +571,13 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
 
     Parameters
     ----------
-    scenario : dict
-        The tuning scenario's table (a step reference); its [controller] is replaced by each
-        trial's, its ``run.seed`` (and ``sensor.seed`` if set) by each tuning seed.
-    base_dir : str or Path
+    scenario : dict or sequence of dict
+        The tuning case's scenario table (a step reference, or a constant one with a
+        disturbance), or several cases (e.g. the step and the push): every trial runs each case on
+        every seed and its cost is the mean over all those runs. Each case's [controller] is
+        replaced by each trial's, its ``run.seed`` (and ``sensor.seed`` if set) by each tuning
+        seed.
+    base_dir : str or Path, or a sequence of them (one per case)
         Where the scenario's relative paths start.
     controllers : dict of str to dict
         Variant name -> its ``[controller]`` table (the starting point; limits, differentiator
@@ -598,19 +625,27 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
                           f"seeds (the cost is averaged over them); got {seeds!r}")
     if not isinstance(controllers, dict) or not controllers:
         raise ConfigError("The 'controllers' parameter of tune_controllers must map names to tables")
-    if (scenario.get("reference") or {}).get("kind") != "step":
-        raise ConfigError("The tuning scenario must have a step reference (the ITAE counts from "
-                          "the step)")
-    base_dir = str(base_dir)
+    cases = list(scenario) if isinstance(scenario, (list, tuple)) else [scenario]
+    dirs = list(base_dir) if isinstance(base_dir, (list, tuple)) else [base_dir] * len(cases)
+    if not cases or len(dirs) != len(cases):
+        raise ConfigError("tune_controllers needs at least one tuning case and one base_dir per case")
+    for case in cases:
+        kind = (case.get("reference") or {}).get("kind")
+        if kind != "step" and not (kind in ("constant", "hold") and case.get("disturbance")):
+            raise ConfigError(f"The tuning case {case.get('name', '?')!r} must have a step reference "
+                              "(the ITAE counts from the step) or a constant one with a disturbance")
+    dirs = [None if d is None else str(d) for d in dirs]
+    runs = [(c, d, seed) for c, d in zip(cases, dirs) for seed in seeds]
 
-    def item(table: dict, seed: int) -> dict:
-        data = copy.deepcopy(scenario)
+    def item(table: dict, seed: int, case: dict | None = None, case_dir=None) -> dict:
+        data = copy.deepcopy(cases[0] if case is None else case)
         data["controller"] = copy.deepcopy(table)
         data.pop("differentiator", None)
         data.setdefault("run", {})["seed"] = seed
         if "seed" in data.get("sensor", {}):
             data["sensor"]["seed"] = seed
-        return {"scenario": data, "base_dir": base_dir, "weights": dataclasses.asdict(weights)}
+        return {"scenario": data, "base_dir": dirs[0] if case is None else case_dir,
+                "weights": dataclasses.asdict(weights)}
 
     # Identical variants (proposed and proposed_hosm) share one study: same sampler, same result.
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -620,7 +655,8 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
         space = parameter_space(table, spaces, name)
         start = _initial_point(table, space, name)
         try:
-            Scenario.from_dict(item(table, seeds[0])["scenario"], base_dir=base_dir)
+            for case, case_dir in zip(cases, dirs):
+                Scenario.from_dict(item(table, seeds[0], case, case_dir)["scenario"], base_dir=case_dir)
         except ConfigError as exc:
             raise ConfigError(f"controller {name!r} on the tuning scenario: {exc}") from exc
         key = json.dumps(table, sort_keys=True)
@@ -630,7 +666,7 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
         study = optuna.create_study(direction="minimize", sampler=_sampler(sampler_seed, budget))
         study.enqueue_trial(start)
         studies[key] = {"study": study, "table": table, "space": space, "history": []}
-    total = len(studies) * budget * len(seeds)
+    total = len(studies) * budget * len(runs)
     done = 0
     while any(len(s["history"]) < budget for s in studies.values()):
         asked = []
@@ -640,21 +676,22 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
                 point = {p.key: trial.suggest_float(p.key, p.low, p.high, log=p.log)
                          for p in entry["space"]}
                 asked.append((entry, trial, point))
-        items = [item(_with_params(entry["table"], point), seed)
-                 for entry, _, point in asked for seed in seeds]
+        items = [item(_with_params(entry["table"], point), seed, case, case_dir)
+                 for entry, _, point in asked for case, case_dir, seed in runs]
         results = list(map_fn(evaluate_trial, items))
         if len(results) != len(items):
             raise ParameterError(f"The 'map_fn' parameter of tune_controllers must return one result "
                                  f"per item; got {len(results)} for {len(items)}")
+        width = len(runs)
         for i, (entry, trial, point) in enumerate(asked):
-            runs = results[i * len(seeds):(i + 1) * len(seeds)]
-            cost = float(np.mean([r["cost"] for r in runs]))
+            done_runs = results[i * width:(i + 1) * width]
+            cost = float(np.mean([r["cost"] for r in done_runs]))
             entry["study"].tell(trial, cost)
-            terms = {k: (None if any(r[k] is None for r in runs) else float(np.mean([r[k] for r in runs])))
-                     for k in _TERMS}
+            terms = {k: (None if any(r[k] is None for r in done_runs)
+                         else float(np.mean([r[k] for r in done_runs]))) for k in _TERMS}
             entry["history"].append({"params": point, "cost": cost, "terms": terms,
-                                     "failures": sum(r["failure"] is not None for r in runs),
-                                     "failure": next((r["failure"] for r in runs if r["failure"]), None)})
+                                     "failures": sum(r["failure"] is not None for r in done_runs),
+                                     "failure": next((r["failure"] for r in done_runs if r["failure"]), None)})
         done += len(items)
         if progress is not None:
             progress(done, total)
@@ -669,4 +706,59 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
             initial_cost=history[0]["cost"], terms=dict(history[best]["terms"]),
             space=entry["space"], history=copy.deepcopy(history))
     return Tuning(out, budget, seeds, sampler_seed, batch_size, weights,
-                  str(scenario.get("name", "")))
+                  " + ".join(str(c.get("name", "")) for c in cases))
+
+
+@dataclasses.dataclass
+class RepeatedTuning:
+    """The same tuning under several sampler seeds: its own spread, and the best of them.
+
+    Parameters
+    ----------
+    runs : dict of int to Tuning
+        Sampler seed -> its tuning.
+    """
+
+    runs: dict
+
+    def best(self) -> Tuning:
+        """A :class:`Tuning` holding, per variant, the best result over the sampler seeds."""
+        seeds = list(self.runs)
+        first = self.runs[seeds[0]]
+        out = {}
+        for name in first.controllers:
+            out[name] = min((self.runs[s].controllers[name] for s in seeds), key=lambda t: t.cost)
+        return dataclasses.replace(first, controllers=out)
+
+    def spread(self) -> dict:
+        """Variant -> {"best_mm_s2": [best cost per sampler seed], "curves": [best-so-far per seed]}."""
+        first = self.runs[next(iter(self.runs))]
+        return {name: {"sampler_seeds": list(self.runs),
+                       "best_mm_s2": [self.runs[s].controllers[name].cost for s in self.runs],
+                       "curves": [self.runs[s].controllers[name].best_so_far for s in self.runs]}
+                for name in first.controllers}
+
+
+def tune_repeated(scenario, base_dir, controllers: dict, budget: int, seeds, sampler_seeds,
+                  batch_size: int = 2, weights: CostWeights | None = None, map_fn: Callable = map,
+                  spaces: dict | None = None) -> RepeatedTuning:
+    """:func:`tune_controllers` once per sampler seed (same cases, budget, cost and start).
+
+    Parameters
+    ----------
+    scenario, base_dir, controllers, budget, seeds, batch_size, weights, map_fn, spaces
+        As :func:`tune_controllers`.
+    sampler_seeds : sequence of int
+        The TPE sampler's seeds (>= 1 distinct).
+
+    Returns
+    -------
+    RepeatedTuning
+    """
+    sampler_seeds = [_check_int(s, "sampler_seeds", 0) for s in sampler_seeds]
+    if not sampler_seeds or len(set(sampler_seeds)) != len(sampler_seeds):
+        raise ConfigError(f"The 'sampler_seeds' parameter of tune_repeated must hold distinct "
+                          f"seeds; got {sampler_seeds!r}")
+    return RepeatedTuning({s: tune_controllers(scenario, base_dir, controllers, budget, seeds, s,
+                                               batch_size, weights, map_fn, spaces)
+                           for s in sampler_seeds})
