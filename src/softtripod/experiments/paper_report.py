@@ -165,6 +165,42 @@ def _identification_blocks(rep) -> list:
     return blocks
 
 
+#: The paired comparisons of the report: (experiment, controller a, controller b, metrics).
+PAIRED = (("step_y", "proposed", "pid", ("settling_time_s", "itae_mm_s2", "steady_state_error_mm")),
+          ("step_y", "proposed", "proposed_no_compensation", ("itae_mm_s2", "steady_state_error_mm")),
+          ("push", "proposed", "pid", ("max_error_mm", "recovery_time_s")),
+          ("mass", "proposed", "pid", ("steady_state_error_mm",)),
+          ("tracking", "proposed", "proposed_no_compensation", ("rms_error_mm",)))
+
+
+def _paired_blocks(rep) -> list:
+    from .protocol import paired_comparison
+
+    runs = getattr(rep, "runs", None) or {}
+    rows = []
+    for exp, a, b, names in PAIRED:
+        if a not in runs.get(exp, {}) or b not in runs.get(exp, {}):
+            continue
+        for metric in names:
+            cmp = paired_comparison([m.get(metric) for m in runs[exp][a]],
+                                    [m.get(metric) for m in runs[exp][b]])
+            d = cmp["difference"]
+            diff = "-" if not d["n"] else (f"{fmt(d['median'])} [{fmt(d['low'])}, {fmt(d['high'])}]"
+                                           if d["coverage"] is not None else f"{fmt(d['median'])} (no 95 % CI)")
+            rows.append([exp, f"{a} vs {b}", metric, f"{cmp['a_better']} / {cmp['b_better']} / {cmp['ties']}",
+                         fmt(cmp["sign_p"], 2), f"{diff} ({d['pairs']} pairs)"])
+    if not rows:
+        return []
+    return [("h", 2, "Paired comparisons on the same noise draws"),
+            ("p", "Each seed runs both controllers on the same noise draw. Counts: seeds where the first "
+                  "is better (lower) / the second / ties (a censored time is worse than any reached one; "
+                  "two censored tie); the exact two-sided sign test over the untied seeds; the median "
+                  "difference second minus first over the seeds where both are finite, with its "
+                  "distribution-free 95 % interval."),
+            ("table", ["experiment", "pair", "metric", "first better / second better / ties",
+                       "sign test p", "median difference [95 % CI]"], rows)]
+
+
 def _reach_blocks(rep) -> list:
     reach = rep.reach
     if not reach:
@@ -348,6 +384,7 @@ def report_blocks(rep, figures: dict) -> list:
                             "simulated robot; docs/experiments.md discusses the reasons (servo resolution and "
                             "lag, the quasi-static FEM tripod, the noise-limited estimate of P'', the crude "
                             "identified model)."))
+    blocks += _paired_blocks(rep)
     blocks += _reach_blocks(rep)
     blocks.append(("h", 2, "Figures (position errors over time, the paper's layout)"))
     for spec in PAPER_FIGURES:

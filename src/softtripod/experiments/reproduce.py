@@ -273,9 +273,10 @@ def experiment_metrics(result) -> dict:
     meta = result.meta
     band = meta.get("band_mm", 0.5)
     steps = meta.get("step_times")
-    if steps:
-        start = float(steps[-1])
-        out["itae_mm_s2"] = _metrics.to_json_value(itae(result.t, result.error, start))
+    if steps is not None:      # a set-point reference (a hold has no step: counted from 0)
+        start = float(steps[-1]) if steps else 0.0
+        if steps:
+            out["itae_mm_s2"] = _metrics.to_json_value(itae(result.t, result.error, start))
         out["settling_time_s"] = _metrics.to_json_value(_metrics.settling_time(
             result.t, result.error, band, start_s=start, min_dwell_s=PROTOCOL.dwell_s))
     recover_from = (meta.get("release_times") or [None])[-1]
@@ -284,7 +285,7 @@ def experiment_metrics(result) -> dict:
     if recover_from is not None:
         out["recovery_time_s"] = _metrics.to_json_value(_metrics.recovery_time(
             result.t, result.error, float(recover_from), band, min_dwell_s=PROTOCOL.dwell_s))
-    terms = command_metrics(result, float(steps[-1]) if steps else 0.0)
+    terms = command_metrics(result, float(steps[-1]) if steps else 0.0)  # steps: None or a list
     out.update({k: v for k, v in terms.items() if k in METRICS})
     return out
 
