@@ -43,9 +43,10 @@ def test_a_damped_pid_passes_and_an_aggressive_one_fails():
         return list(map(fn, items))
 
     out = check_margins(copy.deepcopy(STEP), None, tables, map_fn=counting_map)
-    assert calls == [2]                                    # identical tables run once
+    assert calls == [4]              # identical tables run once, each nominal and perturbed
     assert out["calm"]["passes"] and out["calm"] == out["twin"]
     assert out["calm"]["final_error_mm"] < 0.5 and not out["calm"]["limit_cycle"]
+    assert out["calm"]["nominal_final_error_mm"] < 0.5
     assert not out["edge"]["passes"] and out["edge"]["limit_cycle"]
     nominal = check_margins(copy.deepcopy(STEP), None, {"edge": tables["edge"]}, MarginSpec(0.0, 1.0))
     assert nominal["edge"]["passes"]                      # it is the margin that fails

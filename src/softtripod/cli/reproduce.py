@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
                     force=args.force, plant_kind=args.plant, scheduler=args.scheduler)
     for result in evaluate_claims(rep.runs or rep.metrics):   # the report's rule (claims.py)
         iv = result.interval
-        ci = f"[{fmt(iv['low'])}, {fmt(iv['high'])}]" if iv else ""
+        ci = f"[{fmt(iv['low'])}, {fmt(iv['high'])}]".replace("[-, -]", "[no CI]") if iv else ""
         sign = ">=" if result.claim.at_least else "<="
         print(f"{result.claim.key:>18}: median {fmt(iv.get('median') if iv else None):>8} {ci:<18} "
               f"(bound {sign} {fmt(result.claim.bound)}, {result.within}/{result.n} within) "

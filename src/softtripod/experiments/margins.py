@@ -8,12 +8,13 @@ delays made worse, all at once:
 - one more frame of motion-capture latency (1/120 s on top of 4.2 ms),
 - the servo's lag doubled (20 -> 40 ms),
 
-keeping the zero-order hold of the commands at the frame rate and everything else. A controller
-**passes** when that run finishes without diverging and without a sustained limit cycle
-(:func:`~softtripod.simulation.metrics.limit_cycle`) and, for a step it settled nominally, still
-ends within 3 bands of the target. It is a margin by simulation, not a linear one: it applies
-unchanged to the nonlinear laws (HOSM and HOMD differentiators, sliding mode) and to the FEM
-plant, for which no linear loop model is exact.
+keeping the zero-order hold of the commands at the frame rate and everything else, beside the
+same run unperturbed. A controller **passes** when the perturbed run finishes without diverging
+and without a sustained limit cycle (:func:`~softtripod.simulation.metrics.limit_cycle`) and ends
+no more than 3 bands farther from the target than the unperturbed run (a slow controller is not
+failed for being slow, only for losing its stability). It is a margin by simulation, not a linear
+one: it applies unchanged to the nonlinear laws (HOSM and HOMD differentiators, sliding mode) and
+to the FEM plant, for which no linear loop model is exact.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ class MarginSpec:
     lag_factor : float
         Multiplies the servo's time constant.
     end_bands : float
-        The final error (mean of the last 0.5 s) must stay within this many settling bands.
+        The final error (mean of the last 0.5 s) may exceed the unperturbed run's by at most this
+        many settling bands.
     """
 
     extra_latency_frames: float = 1.0
@@ -108,11 +110,10 @@ def run_margin(item: dict) -> dict:
     e = np.linalg.norm(result.error, axis=1)
     final = float(np.mean(e[result.t >= result.t[-1] - 0.5]))
     band = float(result.meta.get("band_mm", 0.5))
-    ok = bool(math.isfinite(final) and not terms["limit_cycle"]
-              and final <= item["end_bands"] * band)
+    ok = bool(math.isfinite(final) and not terms["limit_cycle"])
     return {"passes": ok, "failure": None, "limit_cycle": bool(terms["limit_cycle"]),
             "final_error_mm": final, "limited_fraction": terms["limited_fraction"],
-            "chatter_deg": terms["chatter_deg"]}
+            "chatter_deg": terms["chatter_deg"], "band_mm": band}
 
 
 def check_margins(scenario: dict, base_dir, tables: dict, spec: MarginSpec = MarginSpec(),
@@ -137,14 +138,25 @@ def check_margins(scenario: dict, base_dir, tables: dict, spec: MarginSpec = Mar
     Returns
     -------
     dict
-        Variant -> :func:`run_margin`'s result.
+        Variant -> :func:`run_margin`'s result of the perturbed run, with ``passes`` judged
+        against the unperturbed run and its ``nominal_final_error_mm``.
     """
     import json
 
     keys = {name: json.dumps(t, sort_keys=True, default=str) for name, t in tables.items()}
     unique = list(dict.fromkeys(keys.values()))
     first = {k: next(n for n in tables if keys[n] == k) for k in unique}
-    results = list(map_fn(run_margin, [margin_item(scenario, base_dir, tables[first[k]], spec, seed)
-                                       for k in unique]))
-    by_key = dict(zip(unique, results))
+    nominal = MarginSpec(0.0, 1.0, spec.end_bands)
+    items = [margin_item(scenario, base_dir, tables[first[k]], s, seed)
+             for k in unique for s in (nominal, spec)]
+    results = list(map_fn(run_margin, items))
+    by_key = {}
+    for i, k in enumerate(unique):
+        base, hard = results[2 * i], results[2 * i + 1]
+        out = dict(hard)
+        out["nominal_final_error_mm"] = base["final_error_mm"]
+        if out["passes"] and base["final_error_mm"] is not None:
+            out["passes"] = bool(out["final_error_mm"]
+                                 <= base["final_error_mm"] + spec.end_bands * out["band_mm"])
+        by_key[k] = out
     return {name: dict(by_key[keys[name]]) for name in tables}

@@ -9,6 +9,8 @@ reproduction.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..config import dumps_toml, load_toml
@@ -32,10 +34,17 @@ DECISION_RULE = ("Decision rule, fixed before the run (softtripod.experiments.pr
                  "of about 2.5 are the paper's own numbers; every other bound is ours.")
 
 
+def _num(value, infinite: str = "inf") -> str:
+    """fmt, with an infinite value (a censored time, an unbounded interval) spelled out."""
+    if isinstance(value, float) and math.isinf(value):
+        return infinite if value > 0 else "-inf"
+    return fmt(value)
+
+
 def _interval_cell(interval: dict) -> str:
     if not interval:
         return "-"
-    return f"{fmt(interval['median'])} [{fmt(interval['low'])}, {fmt(interval['high'])}]"
+    return f"{_num(interval['median'])} [{_num(interval['low'])}, {_num(interval['high'])}]"
 
 
 def claims_table(results) -> tuple[list, list]:
@@ -185,8 +194,8 @@ def _paired_blocks(rep) -> list:
             cmp = paired_comparison([m.get(metric) for m in runs[exp][a]],
                                     [m.get(metric) for m in runs[exp][b]])
             d = cmp["difference"]
-            diff = "-" if not d["n"] else (f"{fmt(d['median'])} [{fmt(d['low'])}, {fmt(d['high'])}]"
-                                           if d["coverage"] is not None else f"{fmt(d['median'])} (no 95 % CI)")
+            diff = "-" if not d["n"] else (_interval_cell(d) if d["coverage"] is not None
+                                           else f"{_num(d['median'])} (no 95 % CI)")
             rows.append([exp, f"{a} vs {b}", metric, f"{cmp['a_better']} / {cmp['b_better']} / {cmp['ties']}",
                          fmt(cmp["sign_p"], 2), f"{diff} ({d['pairs']} pairs)"])
     if not rows:
@@ -257,14 +266,38 @@ def _margin_blocks(rep) -> list:
         return blocks + [("p", f"Not computed: {margins['error']}")]
     blocks.append(("p", "The tuning case rerun with one more frame of motion-capture latency and the "
                         "servo's lag doubled (softtripod.experiments.margins): a controller passes when "
-                        "it neither diverges nor ends in a sustained limit cycle and ends within three "
-                        "bands of the target."))
-    rows = [[name, "yes" if m["passes"] else "no", fmt(m.get("final_error_mm")),
+                        "it neither diverges nor ends in a sustained limit cycle and ends at most three "
+                        "bands farther from the target than the same run unperturbed."))
+    rows = [[name, "yes" if m["passes"] else "no", fmt(m.get("nominal_final_error_mm")),
+             fmt(m.get("final_error_mm")),
              "-" if m.get("limit_cycle") is None else ("yes" if m["limit_cycle"] else "no"),
              fmt(m.get("limited_fraction")), fmt(m.get("chatter_deg")), m.get("failure") or ""]
             for name, m in margins.items()]
-    blocks.append(("table", ["variant", "passes", "final error (mm)", "limit cycle",
+    blocks.append(("table", ["variant", "passes", "final error unperturbed (mm)", "final error (mm)", "limit cycle",
                              "at a range or rate limit", "chatter (deg)", "failure"], rows))
+    return blocks
+
+
+def _rejection_blocks(rep) -> list:
+    sweeps = getattr(rep, "rejection", None)
+    if not sweeps:
+        return []
+    blocks = [("h", 2, "Disturbance rejection: a magnitude sweep"),
+              ("p", "Each disturbance scaled by 0.5, 1 and 1.5 and run once open loop (servos held at rest) "
+                    "and once per controller on the same noise draw (softtripod.experiments.rejection): "
+                    "peak displacement of P after the onset, and the rejection ratio closed / open loop "
+                    "(< 1: the loop rejects it).")]
+    rows = []
+    for exp, sweep in sweeps.items():
+        if isinstance(sweep, dict) and "error" in sweep:
+            rows.append([exp, "-", "-", f"failed: {sweep['error']}", "-", "-"])
+            continue
+        for row in sweep:
+            for name, c in row["controllers"].items():
+                rows.append([exp, fmt(row["scale"]), fmt(row["open_loop_peak_mm"]), name,
+                             fmt(c["peak_mm"]), fmt(c["ratio"])])
+    blocks.append(("table", ["experiment", "scale", "open-loop peak (mm)", "controller",
+                             "closed-loop peak (mm)", "ratio"], rows))
     return blocks
 
 
@@ -312,10 +345,10 @@ def intervals_table(intervals: dict, metric_names, experiments=None) -> tuple[li
     """
     def cell(stat) -> str:
         med = (stat or {}).get("median")
-        if med is not None:
-            text = fmt(med["median"])
-            text += (f" [{fmt(med['low'])}, {fmt(med['high'])}]" if med["coverage"] is not None
-                     else " (no 95 % CI)")
+        if med is not None:   # None in the JSON-safe summary: +inf (censored or unbounded)
+            text = "inf" if med["median"] is None else fmt(med["median"])
+            text += (f" [{fmt(med['low'])}, {'inf' if med['high'] is None else fmt(med['high'])}]"
+                     if med["coverage"] is not None else " (no 95 % CI)")
             return text if not med["censored"] else f"{text} ({med['censored']}/{med['n']} censored)"
         if not stat or stat["mean"] is None:
             return "-"
@@ -393,6 +426,7 @@ def report_blocks(rep, figures: dict) -> list:
     blocks += _identification_blocks(rep)
     blocks += _tuning_blocks(rep)
     blocks += _margin_blocks(rep)
+    blocks += _rejection_blocks(rep)
     blocks += _estimator_blocks(metrics)
     blocks.append(("h", 2, "All runs"))
     blocks.append(("p", f"Median [distribution-free 95 % interval] over the evaluation seeds "

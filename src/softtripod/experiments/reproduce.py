@@ -181,6 +181,9 @@ class Reproduction:
     margins : dict
         Variant -> :func:`~softtripod.experiments.margins.run_margin`'s result: the sampled-data
         margin check of every variant that ran (empty when the check was not run or failed).
+    rejection : dict
+        Disturbance experiment -> :func:`~softtripod.experiments.rejection.rejection_sweep`'s rows
+        (the magnitude sweep, open- against closed-loop peaks), or ``{"error": ...}``.
     """
 
     out_dir: Path
@@ -198,6 +201,7 @@ class Reproduction:
     seeds: list = dataclasses.field(default_factory=list)
     runs: dict = dataclasses.field(default_factory=dict)
     margins: dict = dataclasses.field(default_factory=dict)
+    rejection: dict = dataclasses.field(default_factory=dict)
 
 
 def _merge(base: dict, override: dict) -> dict:
@@ -476,6 +480,29 @@ def _margin_job(manifest: Manifest, names, model_path: str, quick: bool, map_fn=
         return {"error": f"{type(exc).__name__}: {exc}"}
 
 
+#: The controllers of the disturbance sweep (those of them that run on the experiment).
+REJECTION_CONTROLLERS = ("proposed", "pid", "adrc")
+
+
+def _rejection_job(manifest: Manifest, experiments, model_path: str, quick: bool, map_fn=map) -> dict:
+    """The magnitude sweep (:mod:`softtripod.experiments.rejection`) of the push and the mass."""
+    from .rejection import rejection_sweep
+
+    out = {}
+    for exp in ("push", "mass"):
+        if exp not in experiments:
+            continue
+        names = [c for c in REJECTION_CONTROLLERS if c in manifest.controllers_for(exp, quick)]
+        scenario = scenario_table(manifest, exp, None, model_path, quick)
+        base_dir = manifest.path(manifest.experiments[exp].scenario).parent
+        try:
+            out[exp] = rejection_sweep(scenario, base_dir, {n: manifest.controllers[n] for n in names},
+                                       map_fn=map_fn)
+        except (SofttripodError, ValueError, StopIteration) as exc:
+            out[exp] = {"error": f"{type(exc).__name__}: {exc}"}
+    return out
+
+
 def _dedupe_key(spec: RunSpec) -> str:
     data = {k: v for k, v in spec.data.items() if k != "name"}
     return json.dumps(data, sort_keys=True, default=str)
@@ -640,6 +667,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     engine = engine_for(jobs, scheduler)
     futures: dict = {}
     margins: dict = {}
+    rejection: dict = {}
     tuning = None
     tuning_failure = None
 
@@ -720,6 +748,9 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         bar.set_description("margins")
         margins = _margin_job(evaluated, names, str(model_path), quick,
                               map if engine is None else engine.map)
+        bar.set_description("rejection")
+        rejection = _rejection_job(evaluated, chosen, str(model_path), quick,
+                                   map if engine is None else engine.map)
     finally:
         with stack:
             if engine is not None:
@@ -740,7 +771,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         reach = {"error": str(exc)}
     result = Reproduction(out_dir, quick, evaluated, ident, tuning, outcomes, metrics, Path(str(model_path)),
                           time.perf_counter() - tic, tuning_failure, reach, intervals, seeds,
-                          per_seed, margins)
+                          per_seed, margins, rejection)
     write_paper_report(result)
     return result
 

@@ -84,7 +84,9 @@ def summarise_seeds(runs: dict) -> tuple[dict, dict]:
             for k in keys:
                 values = [m.get(k) for m in per_seed]
                 stats_[k] = mean_interval(values)
-                if k not in CENSORED_METRICS:
+                if k not in CENSORED_METRICS or all(v is None for v in values):
+                    # n/a (a recovery time without a disturbance, a settling time of a moving
+                    # reference): no median; a time some seeds reach and others not is censored
                     values = [v for v in values if v is not None]
                 stats_[k]["median"] = _json_safe(median_interval(values)) if values else None
             intervals[exp][ctrl] = stats_
