@@ -60,27 +60,45 @@ def test_quick_reproduction_on_the_fem_tripod(tmp_path):
     from softtripod.tuned import load_tuned
 
     assert set(load_tuned(out / "tuned.toml")) == set(CONTROLLERS)
-    assert json.loads((out / "metrics_seeds.json").read_text())["seeds"] == [1, 2]
-    # The paper's claims that hold with a margin in the quick run with the tuned controllers
-    # (docs/experiments.md: push recovery 0.006 s, mass 0.12 mm); the tuned variant without
-    # compensation tracks better than the untuned one did, so the 1/3 ratio no longer holds
-    # (0.49 measured): compensation must still cut the error by at least 40 %. The others (the step's settling
-    # time, the zones and the tracking RMS, whose targets leave the contact-free reach) are
-    # reported, not asserted.
-    verdicts = {r.claim.key: r for r in evaluate_claims(metrics)}
-    for key in ("push_recovery", "mass_steady_state"):
-        assert verdicts[key].holds, f"{key}: measured {verdicts[key].measured}"
-    assert verdicts["tracking_ratio"].measured < 0.6
+    seeds = json.loads((out / "metrics_seeds.json").read_text())
+    assert seeds["seeds"] == [1, 2, 3, 4, 5, 6]      # the fewest with a 95 % interval of the median
+    runs = seeds["runs"]
+    # The verdicts of the protocol's one rule on the quick run (docs/experiments.md, "What moved";
+    # measured: push recovery 0.23 [0.11, 0.24] s, mass 0.31 [0.24, 0.36] mm, step 0.74 [0.60, inf] s
+    # with 0/6 seeds within 0.5 s, tracking RMS 2.55 [2.14, 2.96] mm, ratio 0.30 [0.24, 0.40]).
+    verdicts = {r.claim.key: r for r in evaluate_claims(runs)}
+    assert verdicts["push_recovery"].verdict == "holds" and verdicts["push_recovery"].interval["high"] < 0.6
+    assert verdicts["mass_steady_state"].verdict == "holds"
+    assert 0.15 < verdicts["mass_steady_state"].measured < 0.45
+    assert verdicts["step_settling"].verdict == "fails" and verdicts["step_settling"].within <= 1
+    assert verdicts["tracking_rms"].verdict == "fails" and 1.5 < verdicts["tracking_rms"].measured < 4.0
+    assert 0.15 < verdicts["tracking_ratio"].measured < 0.45
+    # what a user would reject is seen: the shipped PID cycles at the rate limit in every seed,
+    # (10) never does; without d-hat (10) on the affine model misses the step by > 5 mm
+    for m in runs["step_y"]["pid"]:
+        assert m["limit_cycle"] == 1.0 and m["limited_fraction"] > 0.9 and m["saturated_fraction"] < 0.05
+        assert m["chatter_deg"] > 2.0
+    for m in runs["step_y"]["proposed"]:
+        assert m["limit_cycle"] == 0.0 and m["chatter_deg"] < 1.0 and m["steady_state_error_mm"] < 0.5
+    assert all(m["steady_state_error_mm"] > 5.0 for m in runs["step_y"]["proposed_no_compensation"])
     report = (out / "report.md").read_text()
     assert "Identification of the nominal model" in report and "fem-condensed" in report
-    # the zone targets 10 mm out lie outside the contact-free reach (docs/fem.md: 1.87 mm),
-    # the step up inside it
+    # every reference is inside the static reach now: the step, the three targets of each zone,
+    # the tracking centred 10 mm above rest (its quick window)
     section = report.split("The references against the static workspace")[1].split("\n## ")[0]
-    rows = {line.split("|")[1].strip(): line.split("|")[2:5] for line in section.splitlines()
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:5]]
+            for line in section.splitlines()
             if line.startswith("| ") and line.split("|")[1].strip() in EXPERIMENTS}
-    assert [c.strip() for c in rows["step_y"][:2]] == ["1", "1"]
+    assert rows["step_y"][:2] == ["1", "1"]
     for zone in ("zone1", "zone2", "zone3"):
-        assert rows[zone][1].strip() == "0" and 1.0 < float(rows[zone][2]) < 3.0
+        assert rows[zone][:2] == ["3", "3"] and float(rows[zone][2]) == 0.0
+    assert rows["tracking"][0] == rows["tracking"][1]
+    # the margin check: (10) keeps its margin, the shipped PID does not
+    margins = report.split("Sampled-data margin check")[1].split("\n## ")[0]
+    verdict = {line.split("|")[1].strip(): line.split("|")[2].strip() for line in margins.splitlines()
+               if line.startswith("| ") and line.split("|")[1].strip() in CONTROLLERS}
+    assert verdict["proposed"] == "yes" and verdict["pid"] == "no"
+    assert "Disturbance rejection" in report and "Paired comparisons" in report
 
 
 @pytest.mark.slow
@@ -103,8 +121,9 @@ def test_quick_reproduction_on_the_reduced_plant_as_a_user_runs_it(tmp_path):
     assert all(values["rms_error_mm"] is not None for runs in metrics.values()
                for values in runs.values())
     assert "'kind': 'reduced'" in (out / "report.md").read_text()
-    # The claims that hold with a margin, as on the full FEM (measured here: push recovery
-    # 0.005 s, mass 0.113 mm).
-    verdicts = {r.claim.key: r for r in evaluate_claims(metrics)}
+    # The protocol's verdicts that the FEM's quick run also gives (measured here: REDUCED_FIGURES).
+    runs = json.loads((out / "metrics_seeds.json").read_text())["runs"]
+    verdicts = {r.claim.key: r for r in evaluate_claims(runs)}
     for key in ("push_recovery", "mass_steady_state"):
-        assert verdicts[key].holds, f"{key}: measured {verdicts[key].measured}"
+        assert verdicts[key].verdict == "holds", f"{key}: {verdicts[key].interval}"
+    assert verdicts["step_settling"].verdict == "fails"

@@ -90,6 +90,11 @@ def margin_item(scenario: dict, base_dir, table: dict, spec: MarginSpec = Margin
 def run_margin(item: dict) -> dict:
     """Run one perturbed case (top level, picklable: any worker).
 
+    Parameters
+    ----------
+    item : dict
+        From :func:`margin_item`: ``scenario``, ``base_dir``, ``end_bands``.
+
     Returns
     -------
     dict

@@ -169,6 +169,8 @@ def paired_comparison(a, b, confidence: float = PROTOCOL.confidence) -> dict:
     a, b : sequence of float or None
         One value per seed, same seeds in the same order; None or inf: censored (worse than any
         finite value; two censored values tie).
+    confidence : float
+        Confidence of the difference's interval.
 
     Returns
     -------

@@ -85,7 +85,14 @@ def sweep_items(scenario: dict, base_dir, controllers: dict, scales=SCALES, seed
 
 
 def run_sweep_item(item: dict) -> dict:
-    """One run of the sweep (top level, picklable): its peak displacement after the onset, mm."""
+    """One run of the sweep (top level, picklable): its peak displacement after the onset, mm.
+
+    Parameters
+    ----------
+    item : dict
+        From :func:`sweep_items`: ``scenario``, ``base_dir``, ``scale``, ``controller`` (None:
+        open loop).
+    """
     from ..errors import SofttripodError
     from .scenario import Scenario, run_scenario
 
@@ -110,6 +117,21 @@ def _meta(item: dict) -> dict:
 def rejection_sweep(scenario: dict, base_dir, controllers: dict, scales=SCALES, map_fn=map,
                     seed: int = 1) -> list:
     """Open- and closed-loop peaks and the rejection ratios over the magnitudes.
+
+    Parameters
+    ----------
+    scenario : dict
+        A disturbance experiment's scenario table (push or mass).
+    base_dir : str or Path or None
+        Where its relative paths start.
+    controllers : dict of str to dict
+        Name -> ``[controller]`` table.
+    scales : sequence of float
+        Magnitudes relative to the scenario's disturbance.
+    map_fn : callable(fn, items) -> list
+        Evaluates the runs (builtin map, or an engine's).
+    seed : int
+        Noise seed of every run.
 
     Returns
     -------

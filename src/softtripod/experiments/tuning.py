@@ -154,6 +154,8 @@ class CostWeights:
     chatter : float
         mm s^2 per degree of command RMS above the protocol's cutoff (1: (10) on the FEM step
         scores about 0.6 degree, the PID cycling at the rate limit 3.5 degrees).
+    reject_limit_cycle : bool
+        Give a trial that ends in a sustained limit cycle the failure cost.
     failure_cost : float
         Cost of a trial whose gains are rejected or whose run diverges, mm s^2.
     abort_chatter_rad_s : float
