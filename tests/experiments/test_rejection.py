@@ -32,3 +32,7 @@ def test_open_loop_peak_is_linear_in_the_push_and_the_loop_rejects_it():
     pid, adrc = full["controllers"]["pid"]["ratio"], full["controllers"]["adrc"]["ratio"]
     assert 0.4 < pid < 0.8 and 0.15 < adrc < 0.4
     assert pid == pytest.approx(full["controllers"]["pid"]["peak_mm"] / full["open_loop_peak_mm"])
+    # under the push the loops hold P far closer than open loop
+    assert full["open_loop_held_mm"] > 2.0
+    assert full["controllers"]["adrc"]["held_ratio"] < 0.1          # measured 0.02
+    assert 0.3 < full["controllers"]["pid"]["held_ratio"] < 0.8     # measured 0.54

@@ -285,8 +285,8 @@ def _rejection_blocks(rep) -> list:
     blocks = [("h", 2, "Disturbance rejection: a magnitude sweep"),
               ("p", "Each disturbance scaled by 0.5, 1 and 1.5 and run once open loop (servos held at rest) "
                     "and once per controller on the same noise draw (softtripod.experiments.rejection): "
-                    "peak displacement of P after the onset, and the rejection ratio closed / open loop "
-                    "(< 1: the loop rejects it).")]
+                    "peak displacement of P after the onset and its mean over the last 0.25 s under the "
+                    "disturbance (held), and their ratios closed / open loop (< 1: the loop rejects it).")]
     rows = []
     for exp, sweep in sweeps.items():
         if isinstance(sweep, dict) and "error" in sweep:
@@ -294,10 +294,12 @@ def _rejection_blocks(rep) -> list:
             continue
         for row in sweep:
             for name, c in row["controllers"].items():
-                rows.append([exp, fmt(row["scale"]), fmt(row["open_loop_peak_mm"]), name,
-                             fmt(c["peak_mm"]), fmt(c["ratio"])])
-    blocks.append(("table", ["experiment", "scale", "open-loop peak (mm)", "controller",
-                             "closed-loop peak (mm)", "ratio"], rows))
+                rows.append([exp, fmt(row["scale"]), fmt(row["open_loop_peak_mm"]),
+                             fmt(row.get("open_loop_held_mm")), name, fmt(c["peak_mm"]), fmt(c["ratio"]),
+                             fmt(c.get("held_mm")), fmt(c.get("held_ratio"))])
+    blocks.append(("table", ["experiment", "scale", "open-loop peak (mm)", "open-loop held (mm)",
+                             "controller", "closed-loop peak (mm)", "peak ratio", "closed-loop held (mm)",
+                             "held ratio"], rows))
     return blocks
 
 

@@ -3,9 +3,11 @@
 A disturbance tells controllers apart only if it moves P well beyond the settling band when
 nothing acts against it. For each magnitude (a scale on the scenario's push force or mass) the
 experiment runs once open loop (the servos held at the start angles, :class:`HoldController`) and
-once per controller; the rejection ratio is the closed loop's peak displacement after the
-disturbance's onset divided by the open loop's (< 1: the loop rejects it; the paper's Fig. 8
-shows the proposed controller returning P to its set-point).
+once per controller; the rejection ratios are the closed loop's peak displacement after the
+disturbance's onset, and its displacement over the last 0.25 s under the disturbance, divided
+by the open loop's (< 1: the loop rejects it; the peak of a 50 ms push is mostly over before any
+loop at 120 Hz can answer, the held displacement is what the loop does about it; the paper's
+Fig. 8 shows the proposed controller returning P to its set-point).
 """
 
 from __future__ import annotations
@@ -104,14 +106,24 @@ def run_sweep_item(item: dict) -> dict:
     try:
         result = run_scenario(cls.from_dict(item["scenario"], base_dir=item["base_dir"]))
     except (SofttripodError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        return {**_meta(item), "peak_mm": None, "failure": f"{type(exc).__name__}: {exc}"}
+        return {**_meta(item), "peak_mm": None, "held_mm": None, "failure": f"{type(exc).__name__}: {exc}"}
     onset = result.meta.get("disturbance_start_s") or 0.0
-    e = np.linalg.norm(result.error, axis=1)[result.t >= onset]
-    return {**_meta(item), "peak_mm": float(e.max()) if e.size else None, "failure": None}
+    norm = np.linalg.norm(result.error, axis=1)
+    e = norm[result.t >= onset]
+    # the displacement the loop is left with: the last 0.25 s under the disturbance (before a
+    # push's release, or at the end of the record for a mass)
+    end = (result.meta.get("release_times") or [float(result.t[-1])])[-1]
+    late = norm[(result.t >= end - 0.25) & (result.t <= end)]
+    return {**_meta(item), "peak_mm": float(e.max()) if e.size else None,
+            "held_mm": float(late.mean()) if late.size else None, "failure": None}
 
 
 def _meta(item: dict) -> dict:
     return {"scale": item["scale"], "controller": item["controller"]}
+
+
+def _ratio(closed, open_):
+    return None if closed is None or not open_ else closed / open_
 
 
 def rejection_sweep(scenario: dict, base_dir, controllers: dict, scales=SCALES, map_fn=map,
@@ -136,19 +148,22 @@ def rejection_sweep(scenario: dict, base_dir, controllers: dict, scales=SCALES, 
     Returns
     -------
     list of dict
-        One per scale: ``scale``, ``open_loop_peak_mm`` and ``controllers``: name ->
-        ``{"peak_mm", "ratio"}`` (closed / open; None if a run failed).
+        One per scale: ``scale``, ``open_loop_peak_mm``, ``open_loop_held_mm`` (the mean
+        displacement over the last 0.25 s under the disturbance) and ``controllers``: name ->
+        ``{"peak_mm", "ratio", "held_mm", "held_ratio"}`` (closed / open; None if a run failed).
     """
     results = list(map_fn(run_sweep_item, sweep_items(scenario, base_dir, controllers, scales, seed)))
     out = []
     for scale in scales:
         rows = [r for r in results if r["scale"] == float(scale)]
-        open_peak = next(r["peak_mm"] for r in rows if r["controller"] is None)
+        base = next(r for r in rows if r["controller"] is None)
         closed = {}
         for r in rows:
             if r["controller"] is None:
                 continue
-            ratio = (None if r["peak_mm"] is None or not open_peak else r["peak_mm"] / open_peak)
-            closed[r["controller"]] = {"peak_mm": r["peak_mm"], "ratio": ratio}
-        out.append({"scale": float(scale), "open_loop_peak_mm": open_peak, "controllers": closed})
+            closed[r["controller"]] = {
+                "peak_mm": r["peak_mm"], "ratio": _ratio(r["peak_mm"], base["peak_mm"]),
+                "held_mm": r["held_mm"], "held_ratio": _ratio(r["held_mm"], base["held_mm"])}
+        out.append({"scale": float(scale), "open_loop_peak_mm": base["peak_mm"],
+                    "open_loop_held_mm": base["held_mm"], "controllers": closed})
     return out
