@@ -287,3 +287,19 @@ def test_repeated_tuning_on_a_step_and_a_push_shows_its_spread_and_convergence()
     assert best_so_far([3.0, 4.0, 1.0, 2.0]) == [3.0, 3.0, 1.0, 1.0]
     with pytest.raises(ConfigError, match="step reference"):
         tune_repeated([{**push, "disturbance": []}], None, {"pid": VARIANTS["pid"]}, 2, SEEDS, [0])
+
+
+def test_a_trial_ending_in_a_limit_cycle_costs_the_failure_cost():
+    # measured on this plant: a 0.3 s PID with a 25 ms derivative filter cycles at the rate limit
+    cycling = {"kind": "pid", "settling_time_s": 0.3, "min_filter_s": 0.025, "rate_max": 9.52}
+    scenario = {**copy.deepcopy(STEP), "controller": cycling,
+                "servo": {"rate_max_rad_s": 9.52}, "run": {**STEP["run"], "duration_s": 1.5}}
+    item = {"scenario": scenario, "base_dir": None, "weights": {"failure_cost": 321.0}}
+    rejected = evaluate_trial(item)
+    assert rejected["limit_cycle"] == 1.0 and rejected["cost"] == 321.0
+    assert "limit cycle" in rejected["failure"] and rejected["limited_fraction"] > 0.5
+    item["weights"] = {"failure_cost": 321.0, "reject_limit_cycle": False}
+    kept = evaluate_trial(item)
+    assert kept["failure"] is None and kept["cost"] < 321.0
+    assert kept["cost"] == pytest.approx(kept["itae_mm_s2"] + 10.0 * kept["limited_fraction"]
+                                         + kept["chatter_deg"])
