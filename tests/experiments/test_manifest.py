@@ -83,3 +83,25 @@ def test_experiment_without_controller_table(tmp_path, plan_writer):
 def test_missing_manifest(tmp_path):
     with pytest.raises(ConfigError, match="no such file"):
         load_manifest(tmp_path / "none.toml")
+
+
+def test_per_seed_variations_are_checked_and_set_by_dotted_keys():
+    from softtripod.errors import ConfigError, ParameterError
+    from softtripod.experiments.manifest import ExperimentSpec
+    from softtripod.experiments.reproduce import _set_dotted
+
+    spec = ExperimentSpec("push.toml", ["proposed"], vary={"disturbance.0.start_s": [1.0, 1.02]},
+                          targets_mm=[[5.0, 0.0, 0.0]])
+    assert spec.vary["disturbance.0.start_s"] == [1.0, 1.02]
+    with pytest.raises(ParameterError, match="vary.x"):
+        ExperimentSpec("push.toml", ["proposed"], vary={"x": []})
+    with pytest.raises(ParameterError, match="targets_mm"):
+        ExperimentSpec("push.toml", ["proposed"], targets_mm=[[1.0, 2.0]])
+    data = {"disturbance": [{"type": "push", "start_s": 1.0}], "reference": {"steps": [{"time_s": 0.2}]}}
+    _set_dotted(data, "disturbance.0.start_s", 1.02, "push")
+    _set_dotted(data, "reference.steps.0.time_s", 0.21, "push")
+    assert data["disturbance"][0]["start_s"] == 1.02 and data["reference"]["steps"][0]["time_s"] == 0.21
+    with pytest.raises(ConfigError, match="no 'disturbance.1.start_s'"):
+        _set_dotted(data, "disturbance.1.start_s", 1.0, "push")
+    with pytest.raises(ConfigError, match="no 'reference.nope'"):
+        _set_dotted(data, "reference.nope", 1.0, "push")

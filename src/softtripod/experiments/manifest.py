@@ -231,14 +231,25 @@ class ExperimentSpec:
         turn (seed i of the mode's list gets target i modulo their number): the claim is then
         about a target drawn from the zone, not about one point. Each is checked against the
         static workspace in the report.
+    vary : dict of str to list, optional
+        Dotted keys of the scenario table (list items by index: ``"disturbance.0.start_s"``,
+        ``"reference.steps.0.time_s"``) -> values, one per evaluation seed in turn like
+        ``targets_mm``: the timing of a disturbance or of a step relative to the capture frames
+        (the grid phase) varies over the seeds instead of being one fixed draw.
     """
 
     scenario: str
     controllers: list[str]
     figure: str = ""
     targets_mm: list[list[float]] | None = None
+    vary: dict[str, list[float]] | None = None
 
     def __post_init__(self):
+        for key, values in (self.vary or {}).items():
+            if not (isinstance(values, list) and values and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in values)):
+                raise ParameterError(f"'vary.{key}' must be a non-empty list of numbers; got {values!r}")
         if self.targets_mm is not None:
             ok = bool(self.targets_mm) and all(
                 isinstance(p, (list, tuple)) and len(p) == 3 and all(

@@ -503,6 +503,23 @@ def _rejection_job(manifest: Manifest, experiments, model_path: str, quick: bool
     return out
 
 
+def _set_dotted(data: dict, key: str, value, experiment: str) -> None:
+    """Set ``data[a][b][0][c] = value`` for the key "a.b.0.c" (list items by index)."""
+    *parents, last = key.split(".")
+    node = data
+    try:
+        for part in parents:
+            node = node[int(part)] if isinstance(node, list) else node[part]
+        if isinstance(node, list):
+            node[int(last)] = value
+        elif last in node:
+            node[last] = value
+        else:
+            raise KeyError(last)
+    except (KeyError, IndexError, ValueError, TypeError) as exc:
+        raise ConfigError(f"experiments.{experiment}.vary: the scenario has no '{key}'") from exc
+
+
 def _dedupe_key(spec: RunSpec) -> str:
     data = {k: v for k, v in spec.data.items() if k != "name"}
     return json.dumps(data, sort_keys=True, default=str)
@@ -675,10 +692,13 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         # Fresh noise seeds (none a tuning seed); the first one's log keeps the plain name.
         data = scenario_table(evaluated, exp, ctrl, model_path, quick)
         data["run"]["seed"] = seed
+        index = seeds.index(seed)
         targets = manifest.experiments[exp].targets_mm
         if targets:   # the experiment's targets in turn over the seeds
-            point = [float(v) for v in targets[seeds.index(seed) % len(targets)]]
+            point = [float(v) for v in targets[index % len(targets)]]
             data["reference"]["steps"][-1]["point_mm"] = point
+        for key, values in (manifest.experiments[exp].vary or {}).items():
+            _set_dotted(data, key, float(values[index % len(values)]), exp)
         if "seed" in data.get("sensor", {}):
             data["sensor"]["seed"] = seed
         log = f"{ctrl}.csv" if seed == seeds[0] else f"{ctrl}.seed{seed}.csv"
