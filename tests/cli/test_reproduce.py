@@ -64,7 +64,7 @@ def test_quick_reproduction_on_the_fem_tripod(tmp_path):
     assert seeds["seeds"] == [1, 2, 3, 4, 5, 6]      # the fewest with a 95 % interval of the median
     runs = seeds["runs"]
     # The verdicts of the protocol's one rule on the quick run (docs/experiments.md, "What moved";
-    # measured: push recovery 0.23 [0.11, 0.24] s, mass 0.31 [0.24, 0.36] mm, step 0.74 [0.60, inf] s
+    # measured: push recovery 0.23 [0.05, 0.25] s, mass 0.33 [0.27, 0.39] mm, step 0.79 [0.60, inf] s
     # with 0/6 seeds within 0.5 s, tracking RMS 2.55 [2.14, 2.96] mm, ratio 0.30 [0.24, 0.40]).
     verdicts = {r.claim.key: r for r in evaluate_claims(runs)}
     assert verdicts["push_recovery"].verdict == "holds" and verdicts["push_recovery"].interval["high"] < 0.6
@@ -121,7 +121,8 @@ def test_quick_reproduction_on_the_reduced_plant_as_a_user_runs_it(tmp_path):
     assert all(values["rms_error_mm"] is not None for runs in metrics.values()
                for values in runs.values())
     assert "'kind': 'reduced'" in (out / "report.md").read_text()
-    # The protocol's verdicts that the FEM's quick run also gives (measured here: REDUCED_FIGURES).
+    # The protocol's verdicts that the FEM's quick run also gives (measured here: push recovery
+    # 0.30 [0.12, 0.40] s, mass 0.21 [0.17, 0.29] mm, step 0.82 [0.58, inf] s with 0/6 within).
     runs = json.loads((out / "metrics_seeds.json").read_text())["runs"]
     verdicts = {r.claim.key: r for r in evaluate_claims(runs)}
     for key in ("push_recovery", "mass_steady_state"):
