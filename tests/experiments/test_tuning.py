@@ -259,7 +259,9 @@ def test_mean_interval_and_seed_summary():
     assert intervals["step"]["pid"]["b"]["n"] == 1
 
 
+@pytest.mark.slow
 def test_repeated_tuning_on_a_step_and_a_push_shows_its_spread_and_convergence():
+    """16 runs of the nominal plant: 17 s on the loaded 2-core machine."""
     from softtripod.experiments.tuning import best_so_far, tune_repeated
 
     push = {**copy.deepcopy(STEP), "name": "push",
@@ -274,13 +276,13 @@ def test_repeated_tuning_on_a_step_and_a_push_shows_its_spread_and_convergence()
         return list(map(fn, batch))
 
     rep = tune_repeated([copy.deepcopy(STEP), push], [None, None], {"pid": VARIANTS["pid"]},
-                        budget=3, seeds=SEEDS, sampler_seeds=[0, 1], batch_size=3, map_fn=counting_map)
+                        budget=2, seeds=SEEDS, sampler_seeds=[0, 1], batch_size=2, map_fn=counting_map)
     # every trial runs both cases on both seeds, for both sampler seeds
-    assert items.count("step") == items.count("push") == 3 * 2 * 2
+    assert items.count("step") == items.count("push") == 2 * 2 * 2
     spread = rep.spread()["pid"]
     assert spread["sampler_seeds"] == [0, 1] and len(spread["curves"]) == 2
     for curve in spread["curves"]:
-        assert len(curve) == 3 and all(b <= a for a, b in zip(curve, curve[1:]))
+        assert len(curve) == 2 and all(b <= a for a, b in zip(curve, curve[1:]))
     best = rep.best().controllers["pid"]
     assert best.cost == min(spread["best_mm_s2"])
     assert best.history[0]["params"]["settling_time_s"] == 0.9     # both start from the table
