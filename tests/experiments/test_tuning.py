@@ -11,6 +11,7 @@ from softtripod.experiments.scenario import Scenario, run_scenario
 from softtripod.experiments.seed_stats import mean_interval, summarise_seeds
 from softtripod.experiments.tuning import (CONTROLLER_SPACES, CostWeights, Param, evaluate_trial, itae,
                                            parameter_space, trial_cost, tune_controllers)
+from softtripod.simulation.metrics import frame_commands, high_frequency_rms
 from softtripod.tuned import load_tuned, resolve_controller_table, save_tuned
 
 SEEDS = [11, 12]
@@ -57,13 +58,16 @@ def test_itae_of_a_known_error():
 
 def test_the_cost_is_itae_plus_weighted_saturation_and_chatter():
     result = run_scenario(Scenario.from_dict({**STEP, "controller": VARIANTS["pid"]}))
-    weights = CostWeights(saturation=7.0, chatter=3.0)
+    weights = CostWeights(saturation=7.0, chatter=3.0, reject_limit_cycle=False)
     terms = trial_cost(result, weights)
     assert terms["itae_mm_s2"] == pytest.approx(itae(result.t, result.error, 0.1))
-    tv = np.abs(np.diff(result.u_cmd, axis=0)).sum(axis=0).mean() / (result.t[-1] - result.t[0])
+    tf, uf = frame_commands(result.t_capture, result.u_cmd)
+    tv = np.abs(np.diff(uf, axis=0)).sum(axis=0).mean() / (tf[-1] - tf[0])
     assert terms["chatter_rad_s"] == pytest.approx(tv) and terms["chatter_rad_s"] > 0
-    assert terms["cost"] == pytest.approx(terms["itae_mm_s2"] + 7.0 * terms["saturated_fraction"]
-                                          + 3.0 * terms["chatter_rad_s"])
+    assert terms["limited_fraction"] >= terms["saturated_fraction"]
+    assert terms["chatter_deg"] == pytest.approx(np.degrees(high_frequency_rms(tf, uf, 5.0, 0.1)))
+    assert terms["cost"] == pytest.approx(terms["itae_mm_s2"] + 7.0 * terms["limited_fraction"]
+                                          + 3.0 * terms["chatter_deg"])
 
 
 def test_the_tuner_improves_on_the_starting_point():
@@ -253,3 +257,51 @@ def test_mean_interval_and_seed_summary():
     means, intervals = summarise_seeds({"step": {"pid": [{"a": 1.0, "b": None}, {"a": 3.0, "b": 2.0}]}})
     assert means == {"step": {"pid": {"a": 2.0, "b": None}}}
     assert intervals["step"]["pid"]["b"]["n"] == 1
+
+
+@pytest.mark.slow
+def test_repeated_tuning_on_a_step_and_a_push_shows_its_spread_and_convergence():
+    """16 runs of the nominal plant: 17 s on the loaded 2-core machine."""
+    from softtripod.experiments.tuning import best_so_far, tune_repeated
+
+    push = {**copy.deepcopy(STEP), "name": "push",
+            "reference": {"kind": "constant", "relative": True, "point_mm": [0.0, 0.0, 0.0]},
+            "disturbance": [{"type": "push", "start_s": 0.3, "duration_s": 0.3,
+                             "force_mN": [0.0, -300.0, 0.0], "leg": 1, "position": 0.8}]}
+    items = []
+
+    def counting_map(fn, batch):
+        batch = list(batch)
+        items.extend(b["scenario"]["name"] for b in batch)
+        return list(map(fn, batch))
+
+    rep = tune_repeated([copy.deepcopy(STEP), push], [None, None], {"pid": VARIANTS["pid"]},
+                        budget=2, seeds=SEEDS, sampler_seeds=[0, 1], batch_size=2, map_fn=counting_map)
+    # every trial runs both cases on both seeds, for both sampler seeds
+    assert items.count("step") == items.count("push") == 2 * 2 * 2
+    spread = rep.spread()["pid"]
+    assert spread["sampler_seeds"] == [0, 1] and len(spread["curves"]) == 2
+    for curve in spread["curves"]:
+        assert len(curve) == 2 and all(b <= a for a, b in zip(curve, curve[1:]))
+    best = rep.best().controllers["pid"]
+    assert best.cost == min(spread["best_mm_s2"])
+    assert best.history[0]["params"]["settling_time_s"] == 0.9     # both start from the table
+    assert best_so_far([3.0, 4.0, 1.0, 2.0]) == [3.0, 3.0, 1.0, 1.0]
+    with pytest.raises(ConfigError, match="step reference"):
+        tune_repeated([{**push, "disturbance": []}], None, {"pid": VARIANTS["pid"]}, 2, SEEDS, [0])
+
+
+def test_a_trial_ending_in_a_limit_cycle_costs_the_failure_cost():
+    # measured on this plant: a 0.3 s PID with a 25 ms derivative filter cycles at the rate limit
+    cycling = {"kind": "pid", "settling_time_s": 0.3, "min_filter_s": 0.025, "rate_max": 9.52}
+    scenario = {**copy.deepcopy(STEP), "controller": cycling,
+                "servo": {"rate_max_rad_s": 9.52}, "run": {**STEP["run"], "duration_s": 1.5}}
+    item = {"scenario": scenario, "base_dir": None, "weights": {"failure_cost": 321.0}}
+    rejected = evaluate_trial(item)
+    assert rejected["limit_cycle"] == 1.0 and rejected["cost"] == 321.0
+    assert "limit cycle" in rejected["failure"] and rejected["limited_fraction"] > 0.5
+    item["weights"] = {"failure_cost": 321.0, "reject_limit_cycle": False}
+    kept = evaluate_trial(item)
+    assert kept["failure"] is None and kept["cost"] < 321.0
+    assert kept["cost"] == pytest.approx(kept["itae_mm_s2"] + 10.0 * kept["limited_fraction"]
+                                         + kept["chatter_deg"])

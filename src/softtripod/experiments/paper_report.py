@@ -9,6 +9,8 @@ reproduction.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..config import dumps_toml, load_toml
@@ -19,7 +21,50 @@ from .manifest import EXPERIMENTS, METRICS
 from .report import fmt, metrics_table, write_report
 
 __all__ = ["estimator_ranking", "headline", "report_blocks", "write_paper_report",
-           "tuned_parameters_table", "intervals_table"]
+           "tuned_parameters_table", "intervals_table", "claims_table", "DECISION_RULE"]
+
+#: The decision rule in words (report, README, docs/experiments.md "Protocol").
+DECISION_RULE = ("Decision rule, fixed before the run (softtripod.experiments.protocol): over the "
+                 "evaluation seeds, the median of each run's value (a settling or recovery time not "
+                 "reached, with a 0.5 s dwell, within the record is censored: +inf) with its "
+                 "distribution-free 95 % interval; a claim holds when the interval is within the "
+                 "bound, fails when it lies entirely beyond it, and is undecided otherwise. "
+                 "'within' counts the seeds within the bound, with its exact (Clopper-Pearson) "
+                 "95 % interval. Only the step's about 0.4 s, the PID's about 1 s and their ratio "
+                 "of about 2.5 are the paper's own numbers; every other bound is ours.")
+
+
+def _num(value, infinite: str = "inf") -> str:
+    """fmt, with an infinite value (a censored time, an unbounded interval) spelled out."""
+    if isinstance(value, float) and math.isinf(value):
+        return infinite if value > 0 else "-inf"
+    return fmt(value)
+
+
+def _interval_cell(interval: dict) -> str:
+    if not interval:
+        return "-"
+    return f"{_num(interval['median'])} [{_num(interval['low'])}, {_num(interval['high'])}]"
+
+
+def claims_table(results) -> tuple[list, list]:
+    """Header and rows of the claims: the paper's number and our bound in separate columns.
+
+    Parameters
+    ----------
+    results : sequence of ClaimResult
+        From :func:`~softtripod.experiments.claims.evaluate_claims`.
+    """
+    rows = []
+    for r in results:
+        c = r.claim
+        bound = ("" if c.source == "paper" else "ours: ") + ((">= " if c.at_least else "<= ") + fmt(c.bound))
+        within = (f"{r.within}/{r.n} [{fmt(r.within_interval[0], 2)}, {fmt(r.within_interval[1], 2)}]"
+                  if r.n else "-")
+        rows.append([c.statement, c.paper_value or "none", bound, _interval_cell(r.interval),
+                     within, r.verdict])
+    return (["claim", "the paper's own number", "bound", "median [95 % CI]", "within bound [95 % CI]",
+             "verdict"], rows)
 
 _ESTIMATORS = ("proposed_high_gain", "proposed_homd", "proposed_hosm", "adrc")
 
@@ -129,6 +174,42 @@ def _identification_blocks(rep) -> list:
     return blocks
 
 
+#: The paired comparisons of the report: (experiment, controller a, controller b, metrics).
+PAIRED = (("step_y", "proposed", "pid", ("settling_time_s", "itae_mm_s2", "steady_state_error_mm")),
+          ("step_y", "proposed", "proposed_no_compensation", ("itae_mm_s2", "steady_state_error_mm")),
+          ("push", "proposed", "pid", ("max_error_mm", "recovery_time_s")),
+          ("mass", "proposed", "pid", ("steady_state_error_mm",)),
+          ("tracking", "proposed", "proposed_no_compensation", ("rms_error_mm",)))
+
+
+def _paired_blocks(rep) -> list:
+    from .protocol import paired_comparison
+
+    runs = getattr(rep, "runs", None) or {}
+    rows = []
+    for exp, a, b, names in PAIRED:
+        if a not in runs.get(exp, {}) or b not in runs.get(exp, {}):
+            continue
+        for metric in names:
+            cmp = paired_comparison([m.get(metric) for m in runs[exp][a]],
+                                    [m.get(metric) for m in runs[exp][b]])
+            d = cmp["difference"]
+            diff = "-" if not d["n"] else (_interval_cell(d) if d["coverage"] is not None
+                                           else f"{_num(d['median'])} (no 95 % CI)")
+            rows.append([exp, f"{a} vs {b}", metric, f"{cmp['a_better']} / {cmp['b_better']} / {cmp['ties']}",
+                         fmt(cmp["sign_p"], 2), f"{diff} ({d['pairs']} pairs)"])
+    if not rows:
+        return []
+    return [("h", 2, "Paired comparisons on the same noise draws"),
+            ("p", "Each seed runs both controllers on the same noise draw. Counts: seeds where the first "
+                  "is better (lower) / the second / ties (a censored time is worse than any reached one; "
+                  "two censored tie); the exact two-sided sign test over the untied seeds; the median "
+                  "difference second minus first over the seeds where both are finite, with its "
+                  "distribution-free 95 % interval."),
+            ("table", ["experiment", "pair", "metric", "first better / second better / ties",
+                       "sign test p", "median difference [95 % CI]"], rows)]
+
+
 def _reach_blocks(rep) -> list:
     reach = rep.reach
     if not reach:
@@ -136,13 +217,14 @@ def _reach_blocks(rep) -> list:
     blocks = [("h", 2, "The references against the static workspace")]
     if "error" in reach:
         return blocks + [("p", f"Not computed: {reach['error']}")]
-    rows = [[exp, str(r["targets"]), str(r["reachable"]), fmt(r["farthest_out_mm"])]
-            for exp, r in reach.items()]
+    rows = [[exp, str(r["targets"]), str(r["reachable"]), fmt(r["farthest_out_mm"]),
+             fmt(r.get("rms_out_mm"))] for exp, r in reach.items()]
     blocks.append(("p", "Each experiment's set-point (or, for the tracking, its samples every 0.1 s after "
                         "the transient) checked against the FEM tripod's static equilibria within the "
                         "experiment's servo range (softtripod.fem.workspace, docs/fem.md \"Workspace\"): "
                         "a target out of reach cannot be held by any controller."))
-    blocks.append(("table", ["experiment", "targets", "statically reachable", "farthest out (mm)"], rows))
+    blocks.append(("table", ["experiment", "targets", "statically reachable", "farthest out (mm)",
+                             "RMS distance out (mm): the floor under any RMS error"], rows))
     return blocks
 
 
@@ -167,11 +249,58 @@ def tuned_parameters_table(tuned: dict) -> tuple[list, list]:
         rows.append([name, table["kind"] + (f" ({method})" if method else ""),
                      ", ".join(f"{k} = {fmt(v)}" for k, v in values.items()),
                      fmt(cost.get("initial_mm_s2")), fmt(cost.get("best_mm_s2")),
-                     fmt(cost.get("itae_mm_s2")), fmt(cost.get("saturated_fraction")),
-                     fmt(cost.get("chatter_rad_s"))])
+                     fmt(cost.get("itae_mm_s2")),
+                     fmt(cost.get("limited_fraction", cost.get("saturated_fraction"))),
+                     fmt(cost.get("chatter_deg"))])
     header = ["variant", "kind", "tuned parameters (s, mm/s^3, mm/s^2, mm)", "cost at start (mm s^2)",
-              "tuned cost (mm s^2)", "ITAE (mm s^2)", "saturated", "chatter (rad/s)"]
+              "tuned cost (mm s^2)", "ITAE (mm s^2)", "at a range or rate limit", "chatter (deg RMS above cutoff)"]
     return header, rows
+
+
+def _margin_blocks(rep) -> list:
+    margins = getattr(rep, "margins", None)
+    if not margins:
+        return []
+    blocks = [("h", 2, "Sampled-data margin check of every tuned controller")]
+    if "error" in margins:
+        return blocks + [("p", f"Not computed: {margins['error']}")]
+    blocks.append(("p", "The tuning case rerun with one more frame of motion-capture latency and the "
+                        "servo's lag doubled (softtripod.experiments.margins): a controller passes when "
+                        "it neither diverges nor ends in a sustained limit cycle and ends at most three "
+                        "bands farther from the target than the same run unperturbed."))
+    rows = [[name, "yes" if m["passes"] else "no", fmt(m.get("nominal_final_error_mm")),
+             fmt(m.get("final_error_mm")),
+             "-" if m.get("limit_cycle") is None else ("yes" if m["limit_cycle"] else "no"),
+             fmt(m.get("limited_fraction")), fmt(m.get("chatter_deg")), m.get("failure") or ""]
+            for name, m in margins.items()]
+    blocks.append(("table", ["variant", "passes", "final error unperturbed (mm)", "final error (mm)", "limit cycle",
+                             "at a range or rate limit", "chatter (deg)", "failure"], rows))
+    return blocks
+
+
+def _rejection_blocks(rep) -> list:
+    sweeps = getattr(rep, "rejection", None)
+    if not sweeps:
+        return []
+    blocks = [("h", 2, "Disturbance rejection: a magnitude sweep"),
+              ("p", "Each disturbance scaled by 0.5, 1 and 1.5 and run once open loop (servos held at rest) "
+                    "and once per controller on the same noise draw (softtripod.experiments.rejection): "
+                    "peak displacement of P after the onset and its mean over the last 0.25 s under the "
+                    "disturbance (held), and their ratios closed / open loop (< 1: the loop rejects it).")]
+    rows = []
+    for exp, sweep in sweeps.items():
+        if isinstance(sweep, dict) and "error" in sweep:
+            rows.append([exp, "-", "-", f"failed: {sweep['error']}", "-", "-"])
+            continue
+        for row in sweep:
+            for name, c in row["controllers"].items():
+                rows.append([exp, fmt(row["scale"]), fmt(row["open_loop_peak_mm"]),
+                             fmt(row.get("open_loop_held_mm")), name, fmt(c["peak_mm"]), fmt(c["ratio"]),
+                             fmt(c.get("held_mm")), fmt(c.get("held_ratio"))])
+    blocks.append(("table", ["experiment", "scale", "open-loop peak (mm)", "open-loop held (mm)",
+                             "controller", "closed-loop peak (mm)", "peak ratio", "closed-loop held (mm)",
+                             "held ratio"], rows))
+    return blocks
 
 
 def _tuning_blocks(rep) -> list:
@@ -190,9 +319,9 @@ def _tuning_blocks(rep) -> list:
     blocks.append(("p", f"Every variant {source}: the same optimiser ({meta.get('sampler', '?')}, seed "
                         f"{meta.get('sampler_seed', '?')}), the same budget ({meta.get('budget', '?')} trials "
                         f"of {meta.get('runs_per_trial', '?')} runs, noise seeds {meta.get('seeds', '?')}), the "
-                        f"same cost on the same case ({meta.get('case', '?')}): ITAE + "
-                        f"{fmt(weights.get('saturation'))} x fraction of samples at a servo limit + "
-                        f"{fmt(weights.get('chatter'))} x mean |du/dt| (rad/s). Scored below on other "
+                        f"same cost on the same case ({meta.get('case', '?')}): {meta.get('cost', '?')}; "
+                        f"weights {fmt(weights.get('saturation'))} and {fmt(weights.get('chatter'))}. "
+                        "Scored below on other "
                         f"seeds ({', '.join(map(str, rep.seeds))}) and on the other experiments."))
     header, rows = tuned_parameters_table(tuned)
     blocks.append(("table", header, rows))
@@ -200,10 +329,11 @@ def _tuning_blocks(rep) -> list:
 
 
 def intervals_table(intervals: dict, metric_names, experiments=None) -> tuple[list, list]:
-    """(header, rows): each metric as "mean +- 95 % half-width" over the seeds, per run.
+    """(header, rows): each metric as "median [95 % CI]" over the seeds, per run.
 
-    A metric that some seeds lack (a run that did not settle or failed) shows the count of seeds
-    that have it, e.g. "0.62 +- 0.05 (3/5)".
+    A settling or recovery time that some seeds lack (not settled with the dwell) is censored
+    and counted, e.g. "0.62 [0.55, inf] (2/10 censored)"; with fewer than 6 seeds no 95 % interval
+    exists. Summaries without a median (older files) show "mean +- 95 % half-width".
 
     Parameters
     ----------
@@ -216,6 +346,12 @@ def intervals_table(intervals: dict, metric_names, experiments=None) -> tuple[li
         Rows' experiments, in order (default: the mapping's).
     """
     def cell(stat) -> str:
+        med = (stat or {}).get("median")
+        if med is not None:   # None in the JSON-safe summary: +inf (censored or unbounded)
+            text = "inf" if med["median"] is None else fmt(med["median"])
+            text += (f" [{fmt(med['low'])}, {'inf' if med['high'] is None else fmt(med['high'])}]"
+                     if med["coverage"] is not None else " (no 95 % CI)")
+            return text if not med["censored"] else f"{text} ({med['censored']}/{med['n']} censored)"
         if not stat or stat["mean"] is None:
             return "-"
         text = fmt(stat["mean"]) + ("" if stat["half_width"] is None else f" +- {fmt(stat['half_width'], 2)}")
@@ -273,15 +409,17 @@ def report_blocks(rep, figures: dict) -> list:
               ("h", 2, "Headline numbers")]
     blocks += [("p", line) for line in headline(metrics)]
     blocks.append(("h", 2, "The paper's claims against the simulated robot"))
-    rows = [[r.claim.statement, fmt(r.claim.bound), fmt(r.measured),
-             "not run" if r.holds is None else ("yes" if r.holds else "no")] for r in evaluate_claims(metrics)]
-    blocks.append(("table", ["claim", "bound", "measured", "holds"], rows))
-    failing = [r for r in evaluate_claims(metrics) if r.holds is False]
+    results = evaluate_claims(rep.runs or metrics)
+    blocks.append(("p", f"{DECISION_RULE} {len(rep.seeds)} evaluation seeds."))
+    header, rows = claims_table(results)
+    blocks.append(("table", header, rows))
+    failing = [r for r in results if r.verdict == "fails"]
     if failing:
         blocks.append(("p", "Where a claim does not hold, the number above is the honest measurement on the "
                             "simulated robot; docs/experiments.md discusses the reasons (servo resolution and "
                             "lag, the quasi-static FEM tripod, the noise-limited estimate of P'', the crude "
                             "identified model)."))
+    blocks += _paired_blocks(rep)
     blocks += _reach_blocks(rep)
     blocks.append(("h", 2, "Figures (position errors over time, the paper's layout)"))
     for spec in PAPER_FIGURES:
@@ -289,12 +427,16 @@ def report_blocks(rep, figures: dict) -> list:
             blocks.append(("img", figures[spec.stem], spec.caption))
     blocks += _identification_blocks(rep)
     blocks += _tuning_blocks(rep)
+    blocks += _margin_blocks(rep)
+    blocks += _rejection_blocks(rep)
     blocks += _estimator_blocks(metrics)
     blocks.append(("h", 2, "All runs"))
-    blocks.append(("p", f"Mean +- 95 % confidence half-width (Student's t) over the evaluation seeds "
+    blocks.append(("p", f"Median [distribution-free 95 % interval] over the evaluation seeds "
                         f"{', '.join(map(str, rep.seeds))}; every metric is true P against the reference. "
-                        "(k/n): only k of the n seeds have the metric (the others did not settle or failed). "
-                        "Figures show the first seed."))
+                        "Settling and recovery times need a 0.5 s dwell in the band; a run without one is "
+                        "censored (+inf). limited_fraction: control frames at a range or the rate limit; "
+                        "chatter_deg: the command's RMS above 5 Hz; limit_cycle: 1 when the last 0.5 s "
+                        "hold a sustained limit cycle. Figures show the first seed."))
     header, rows = intervals_table(rep.intervals, METRICS, [e for e in EXPERIMENTS if e in rep.intervals])
     blocks.append(("table", header, rows))
     failures = [(o.experiment, o.controller, o.failure) for runs in rep.outcomes.values()

@@ -175,6 +175,15 @@ class Reproduction:
         half-width and count over the seeds.
     seeds : list of int
         The evaluation seeds.
+    runs : dict
+        ``runs[experiment][controller]``: the per-seed metric dicts (in the order of ``seeds``),
+        what the claims are decided from (:func:`~softtripod.experiments.claims.evaluate_claims`).
+    margins : dict
+        Variant -> :func:`~softtripod.experiments.margins.run_margin`'s result: the sampled-data
+        margin check of every variant that ran (empty when the check was not run or failed).
+    rejection : dict
+        Disturbance experiment -> :func:`~softtripod.experiments.rejection.rejection_sweep`'s rows
+        (the magnitude sweep, open- against closed-loop peaks), or ``{"error": ...}``.
     """
 
     out_dir: Path
@@ -190,6 +199,9 @@ class Reproduction:
     reach: dict | None = None
     intervals: dict = dataclasses.field(default_factory=dict)
     seeds: list = dataclasses.field(default_factory=list)
+    runs: dict = dataclasses.field(default_factory=dict)
+    margins: dict = dataclasses.field(default_factory=dict)
+    rejection: dict = dataclasses.field(default_factory=dict)
 
 
 def _merge(base: dict, override: dict) -> dict:
@@ -248,19 +260,37 @@ def experiment_metrics(result) -> dict:
     For a permanent mass the recovery time is counted from the moment the mass is added (there is
     no release); for a push, from the release. Settling time, overshoot and the ITAE (from the last
     step, mm s^2, the tuning's measure) apply to step references only, as in
-    :meth:`~softtripod.simulation.record.RunResult.metrics`.
+    :meth:`~softtripod.simulation.record.RunResult.metrics`. Settling and recovery must dwell in
+    the band for :attr:`~softtripod.experiments.protocol.Protocol.dwell_s` (else None: censored).
+    ``saturated_fraction`` counts the control frames at a range limit, ``limited_fraction``
+    those at a range or at the rate limit; ``chatter_deg`` is the command's RMS above
+    :attr:`~softtripod.experiments.protocol.Protocol.chatter_cutoff_hz` from the step (or the
+    start) on, degrees (largest axis); ``limit_cycle`` is 1.0 when the last 0.5 s of the record
+    hold a sustained limit cycle (:func:`~softtripod.simulation.metrics.limit_cycle`), else 0.0.
     """
+    from .protocol import PROTOCOL
     from .scenario import scenario_metrics
-    from .tuning import itae
+    from .tuning import command_metrics, itae
 
     base = scenario_metrics(result)
     out = {key: base.get(key) for key in METRICS}
     meta = result.meta
-    if meta.get("step_times"):
-        out["itae_mm_s2"] = _metrics.to_json_value(itae(result.t, result.error, float(meta["step_times"][-1])))
-    if not meta.get("release_times") and meta.get("disturbance_start_s") is not None:
+    band = meta.get("band_mm", 0.5)
+    steps = meta.get("step_times")
+    if steps is not None:      # a set-point reference (a hold has no step: counted from 0)
+        start = float(steps[-1]) if steps else 0.0
+        if steps:
+            out["itae_mm_s2"] = _metrics.to_json_value(itae(result.t, result.error, start))
+        out["settling_time_s"] = _metrics.to_json_value(_metrics.settling_time(
+            result.t, result.error, band, start_s=start, min_dwell_s=PROTOCOL.dwell_s))
+    recover_from = (meta.get("release_times") or [None])[-1]
+    if recover_from is None:
+        recover_from = meta.get("disturbance_start_s")
+    if recover_from is not None:
         out["recovery_time_s"] = _metrics.to_json_value(_metrics.recovery_time(
-            result.t, result.error, float(meta["disturbance_start_s"]), meta.get("band_mm", 0.5)))
+            result.t, result.error, float(recover_from), band, min_dwell_s=PROTOCOL.dwell_s))
+    terms = command_metrics(result, float(steps[-1]) if steps else 0.0)  # steps: None or a list
+    out.update({k: v for k, v in terms.items() if k in METRICS})
     return out
 
 
@@ -402,7 +432,7 @@ def _tune_job(manifest: Manifest, names, model_path: str, quick: bool, out_dir: 
         file was loaded instead).
     """
     from ..tuned import load_tuned, save_tuned
-    from .tuning import CostWeights, tune_controllers
+    from .tuning import CostWeights, tune_repeated
 
     spec = manifest.tuning
     mode = manifest.mode(quick)
@@ -413,17 +443,81 @@ def _tune_job(manifest: Manifest, names, model_path: str, quick: bool, out_dir: 
             raise ConfigError(f"{manifest.path(mode.tuned)} has no [controllers.{missing[0]}]")
         save_tuned(load_toml(manifest.path(mode.tuned)), Path(out_dir) / "tuned.toml")
         return {n: tables[n] for n in names}, None
-    scenario = scenario_table(manifest, spec.experiment, None, model_path, quick)
-    base_dir = manifest.path(manifest.experiments[spec.experiment].scenario).parent
-    tuning = tune_controllers(scenario, base_dir, {n: manifest.controllers[n] for n in names},
-                              mode.budget or spec.budget, spec.seeds, spec.sampler_seed,
-                              spec.batch_size, CostWeights(**spec.weights), map_fn=map_fn)
+    cases = [spec.experiment, *spec.cases]
+    scenarios = [scenario_table(manifest, c, None, model_path, quick) for c in cases]
+    dirs = [manifest.path(manifest.experiments[c].scenario).parent for c in cases]
+    sampler_seeds = spec.sampler_seeds or [spec.sampler_seed]
+    repeated = tune_repeated(scenarios, dirs, {n: manifest.controllers[n] for n in names},
+                             mode.budget or spec.budget, spec.seeds, sampler_seeds,
+                             spec.batch_size, CostWeights(**spec.weights), map_fn=map_fn)
+    tuning = repeated.best()
     save_tuned(tuning.to_toml_dict(), Path(out_dir) / "tuned.toml")
+    spread = repeated.spread()
     with atomic_write(Path(out_dir) / "tuning.json") as fh:
         json.dump({name: {"params": t.params, "cost_mm_s2": t.cost, "initial_cost_mm_s2": t.initial_cost,
+                          "sampler_seed": next(s for s, r in repeated.runs.items()
+                                               if r.controllers[name] is t),
+                          "best_so_far_mm_s2": spread[name]["curves"],
+                          "best_per_sampler_seed_mm_s2": spread[name]["best_mm_s2"],
+                          "sampler_seeds": sampler_seeds, "cases": cases,
                           "history": t.history} for name, t in tuning.controllers.items()},
                   fh, indent=2)
     return tuning.tables(), tuning
+
+
+def _margin_job(manifest: Manifest, names, model_path: str, quick: bool, map_fn=map) -> dict:
+    """The sampled-data margin check (:mod:`softtripod.experiments.margins`) of every variant
+    that runs, on the tuning case; a failure of the check itself is recorded, not raised."""
+    from .margins import check_margins
+
+    spec = manifest.tuning
+    scenario = scenario_table(manifest, spec.experiment, None, model_path, quick)
+    base_dir = manifest.path(manifest.experiments[spec.experiment].scenario).parent
+    try:
+        return check_margins(scenario, base_dir, {n: manifest.controllers[n] for n in names},
+                             map_fn=map_fn)
+    except (SofttripodError, ValueError) as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
+#: The controllers of the disturbance sweep (those of them that run on the experiment).
+REJECTION_CONTROLLERS = ("proposed", "pid", "adrc")
+
+
+def _rejection_job(manifest: Manifest, experiments, model_path: str, quick: bool, map_fn=map) -> dict:
+    """The magnitude sweep (:mod:`softtripod.experiments.rejection`) of the push and the mass."""
+    from .rejection import rejection_sweep
+
+    out = {}
+    for exp in ("push", "mass"):
+        if exp not in experiments:
+            continue
+        names = [c for c in REJECTION_CONTROLLERS if c in manifest.controllers_for(exp, quick)]
+        scenario = scenario_table(manifest, exp, None, model_path, quick)
+        base_dir = manifest.path(manifest.experiments[exp].scenario).parent
+        try:
+            out[exp] = rejection_sweep(scenario, base_dir, {n: manifest.controllers[n] for n in names},
+                                       map_fn=map_fn)
+        except (SofttripodError, ValueError, StopIteration) as exc:
+            out[exp] = {"error": f"{type(exc).__name__}: {exc}"}
+    return out
+
+
+def _set_dotted(data: dict, key: str, value, experiment: str) -> None:
+    """Set ``data[a][b][0][c] = value`` for the key "a.b.0.c" (list items by index)."""
+    *parents, last = key.split(".")
+    node = data
+    try:
+        for part in parents:
+            node = node[int(part)] if isinstance(node, list) else node[part]
+        if isinstance(node, list):
+            node[int(last)] = value
+        elif last in node:
+            node[last] = value
+        else:
+            raise KeyError(last)
+    except (KeyError, IndexError, ValueError, TypeError) as exc:
+        raise ConfigError(f"experiments.{experiment}.vary: the scenario has no '{key}'") from exc
 
 
 def _dedupe_key(spec: RunSpec) -> str:
@@ -516,9 +610,13 @@ def reference_reach(manifest: Manifest, experiments, quick: bool) -> dict | None
         else:
             t = np.array([duration])
         targets = ref.evaluate_many(t)[:, 0]
+        if manifest.experiments[exp].targets_mm:
+            targets = smap.P0 + np.asarray(manifest.experiments[exp].targets_mm, dtype=float)
         checks = check_targets(smap, targets, tuple(sc.servo.range_rad))
+        distances = np.array([c.distance_mm for c in checks])
         out[exp] = {"targets": len(checks), "reachable": sum(c.reachable for c in checks),
-                    "farthest_out_mm": max(c.distance_mm for c in checks)}
+                    "farthest_out_mm": float(distances.max()),
+                    "rms_out_mm": float(np.sqrt(np.mean(distances ** 2)))}
     return out
 
 
@@ -585,6 +683,8 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     stack = contextlib.ExitStack()
     engine = engine_for(jobs, scheduler)
     futures: dict = {}
+    margins: dict = {}
+    rejection: dict = {}
     tuning = None
     tuning_failure = None
 
@@ -592,6 +692,13 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
         # Fresh noise seeds (none a tuning seed); the first one's log keeps the plain name.
         data = scenario_table(evaluated, exp, ctrl, model_path, quick)
         data["run"]["seed"] = seed
+        index = seeds.index(seed)
+        targets = manifest.experiments[exp].targets_mm
+        if targets:   # the experiment's targets in turn over the seeds
+            point = [float(v) for v in targets[index % len(targets)]]
+            data["reference"]["steps"][-1]["point_mm"] = point
+        for key, values in (manifest.experiments[exp].vary or {}).items():
+            _set_dotted(data, key, float(values[index % len(values)]), exp)
         if "seed" in data.get("sensor", {}):
             data["sensor"]["seed"] = seed
         log = f"{ctrl}.csv" if seed == seeds[0] else f"{ctrl}.seed{seed}.csv"
@@ -658,6 +765,12 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
                     record(outcome, key)
                     for twin in waiting.get(key, []):
                         record(duplicate(twin, outcome), key)
+        bar.set_description("margins")
+        margins = _margin_job(evaluated, names, str(model_path), quick,
+                              map if engine is None else engine.map)
+        bar.set_description("rejection")
+        rejection = _rejection_job(evaluated, chosen, str(model_path), quick,
+                                   map if engine is None else engine.map)
     finally:
         with stack:
             if engine is not None:
@@ -677,7 +790,8 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     except (SofttripodError, ValueError) as exc:
         reach = {"error": str(exc)}
     result = Reproduction(out_dir, quick, evaluated, ident, tuning, outcomes, metrics, Path(str(model_path)),
-                          time.perf_counter() - tic, tuning_failure, reach, intervals, seeds)
+                          time.perf_counter() - tic, tuning_failure, reach, intervals, seeds,
+                          per_seed, margins, rejection)
     write_paper_report(result)
     return result
 

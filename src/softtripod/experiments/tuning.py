@@ -7,14 +7,19 @@ reproduced in docs/experiments.md). Every trial is ``len(seeds)`` closed-loop ru
 scenario (the step of Fig. 4) that differ only in the sensor-noise seed; its cost is the mean over
 the seeds of
 
-.. math:: J = \\mathrm{ITAE} + w_s\\, f_{sat} + w_c\\, \\overline{|\\dot u|}
+.. math:: J = \\mathrm{ITAE} + w_s\\, f_{lim} + w_c\\, c
 
 with ITAE = :math:`\\int_{t_s}^{T} (t - t_s) \\lVert P - P_r \\rVert dt` (mm s^2, from the step time
-:math:`t_s`), :math:`f_{sat}` the fraction of command samples at a servo limit and
-:math:`\\overline{|\\dot u|}` the command's total variation per second (rad/s, mean of the three
-axes): chatter. The weights are :class:`CostWeights`. A trial whose gains the factory rejects or
-whose run diverges costs :attr:`CostWeights.failure_cost`; so does one whose command chatters
-beyond :attr:`CostWeights.abort_chatter_rad_s`, stopped there: on the FEM tripod a violently
+:math:`t_s`), :math:`f_{lim}` the fraction of control frames with a command at a range limit *or
+moving at the rate limit* (:func:`~softtripod.simulation.metrics.limited_fractions`) and :math:`c`
+the command's RMS above :attr:`~softtripod.experiments.protocol.Protocol.chatter_cutoff_hz`
+(degrees, largest axis; :func:`~softtripod.simulation.metrics.high_frequency_rms`): chatter that
+does not saturate at the rate limit, unlike a total variation. The weights are
+:class:`CostWeights`. A trial whose gains the factory rejects or whose run diverges costs
+:attr:`CostWeights.failure_cost`; so does one that ends in a sustained limit cycle
+(:func:`~softtripod.simulation.metrics.limit_cycle`, a loop a user would reject whatever its
+ITAE), and one whose command's total variation exceeds
+:attr:`CostWeights.abort_chatter_rad_s`, stopped there: on the FEM tripod a violently
 chattering command multiplies the cost of a step up to twentyfold (Newton iterations), and such
 a trial could never win (its chatter term alone is ten times a good trial's cost). The stop depends
 on the simulated signals only, so it is as reproducible as the rest.
@@ -41,10 +46,12 @@ import numpy as np
 
 from ..errors import (ConfigError, NonFiniteError, ParameterError, ResourceLimitError,
                       SofttripodError)
-from ..simulation.metrics import error_norm, saturated_fraction
+from ..simulation import metrics as _m
+from ..simulation.metrics import error_norm
 
 __all__ = ["itae", "Param", "CONTROLLER_SPACES", "DIFFERENTIATOR_SPACES", "CostWeights", "parameter_space",
-           "trial_cost", "evaluate_trial", "ControllerTuning", "Tuning", "tune_controllers"]
+           "command_metrics", "trial_cost", "evaluate_trial", "ControllerTuning", "Tuning",
+           "tune_controllers", "best_so_far", "tune_repeated", "RepeatedTuning"]
 
 
 def itae(t, err, start_s: float = 0.0) -> float:
@@ -99,11 +106,14 @@ class Param:
 
 #: Controller kind -> its tuned parameters. Rule parameters, not raw gains: each rule maps its
 #: parameters onto stable gains only (a settling time and a damping ratio place the poles), so no
-#: trial is spent on gains the factory rejects.
+#: trial is spent on gains the factory rejects. Every family starts from the same kind of rule (a
+#: settling time of its dominant closed-loop poles, damping 1 where it has one), and every filter
+#: on a derivative (d_hat's low-pass, the differentiators' epsilon, the PID's tau_f through its
+#: table's ``min_filter_s``) is at least two frames at 120 Hz (1/60 s).
 CONTROLLER_SPACES: dict[str, tuple[Param, ...]] = {
     "proposed": (Param("settling_time_s", 0.15, 1.5),        # s, gains of (10) by pole placement
                  Param("damping", 0.6, 1.5),                 # -
-                 Param("d_filter_s", 0.002, 0.1)),           # s, low-pass on d_hat
+                 Param("d_filter_s", 1.0 / 60.0, 0.1)),      # s, low-pass on d_hat (>= 2 frames)
     "proposed_no_compensation": (Param("settling_time_s", 0.15, 1.5),
                                  Param("damping", 0.6, 1.5)),
     "pid": (Param("settling_time_s", 0.15, 1.5),             # s, dominant pair
@@ -113,16 +123,17 @@ CONTROLLER_SPACES: dict[str, tuple[Param, ...]] = {
     "adrc": (Param("settling_time_s", 0.15, 1.5),            # s
              Param("observer_ratio", 2.0, 20.0)),            # observer / controller bandwidth
     "smc": (Param("settling_time_s", 0.15, 1.5),             # s, surface slope
-            Param("disturbance_bound", 50.0, 5000.0),        # mm/s^2, switching gain
+            Param("disturbance_bound", 50.0, 50000.0),       # mm/s^2, switching gain (covers the
+                                                             # |d0| of 2.4e4 a linear model would leave)
             Param("error_tolerance_mm", 0.05, 2.0)),         # mm, boundary layer
 }
 #: Differentiator method -> its tuned parameters (keys inside the table's ``differentiator``).
 DIFFERENTIATOR_SPACES: dict[str, tuple[Param, ...]] = {
     "hosm": (Param("differentiator.L", 300.0, 10000.0),      # mm/s^3, bound on |P'''|
              ),
-    "high-gain": (Param("differentiator.epsilon", 0.008, 0.1),   # s, from one frame at 120 Hz
+    "high-gain": (Param("differentiator.epsilon", 1.0 / 60.0, 0.1),   # s, from two frames at 120 Hz
                   ),
-    "homd": (Param("differentiator.epsilon", 0.008, 0.1),        # s
+    "homd": (Param("differentiator.epsilon", 1.0 / 60.0, 0.1),        # s, from two frames
              Param("differentiator.alpha", 0.7, 0.98, log=False)),   # homogeneity in (2/3, 1)
 }
 #: Explicit values that override a kind's tuned rule parameters (a table with them cannot be tuned).
@@ -138,12 +149,13 @@ class CostWeights:
     Parameters
     ----------
     saturation : float
-        mm s^2 per unit fraction of command samples at a servo limit (10: 10 % saturated costs
-        1 mm s^2, about the ITAE of a good 10 mm step, 1.5 mm s^2).
+        mm s^2 per unit fraction of control frames at a range or at the rate limit (10: 10 %
+        limited costs 1 mm s^2, about the ITAE of a good 10 mm step).
     chatter : float
-        mm s^2 per rad/s of command total variation per second (1: a clean 10 mm step on the FEM
-        tripod, arms moving 0.6 rad and the noise-driven dither, scores about 0.8 rad/s;
-        chattering by a servo degree per frame at 120 Hz is 2 rad/s).
+        mm s^2 per degree of command RMS above the protocol's cutoff (1: (10) on the FEM step
+        scores about 0.6 degree, the PID cycling at the rate limit 3.5 degrees).
+    reject_limit_cycle : bool
+        Give a trial that ends in a sustained limit cycle the failure cost.
     failure_cost : float
         Cost of a trial whose gains are rejected or whose run diverges, mm s^2.
     abort_chatter_rad_s : float
@@ -158,8 +170,12 @@ class CostWeights:
     chatter: float = 1.0
     failure_cost: float = 1000.0
     abort_chatter_rad_s: float = 20.0
+    reject_limit_cycle: bool = True
 
     def __post_init__(self):
+        if not isinstance(self.reject_limit_cycle, bool):
+            raise ConfigError(f"The cost setting 'reject_limit_cycle' must be a bool; got "
+                              f"{self.reject_limit_cycle!r}")
         for name in ("saturation", "chatter", "failure_cost", "abort_chatter_rad_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
@@ -272,6 +288,44 @@ def _with_params(table: dict, point: dict) -> dict:
     return out
 
 
+def command_metrics(result, start_s: float = 0.0, protocol=None) -> dict:
+    """What a user sees in a run's command: limits, chatter, a limit cycle (per control frame).
+
+    Parameters
+    ----------
+    result : RunResult
+        A run (``meta`` with ``u_min``, ``u_max`` and, when known, ``rate_max``).
+    start_s : float
+        Chatter is measured from here (the step), s.
+    protocol : Protocol, optional
+        The thresholds (default :data:`~softtripod.experiments.protocol.PROTOCOL`).
+
+    Returns
+    -------
+    dict
+        ``saturated_fraction`` (frames at a range limit), ``limited_fraction`` (at a range or the
+        rate limit), ``chatter_deg`` (RMS above the cutoff, degrees, largest axis),
+        ``limit_cycle`` (1.0 or 0.0) and ``chatter_rad_s`` (total variation per second, rad/s,
+        mean of the axes; the tuning's abort criterion).
+    """
+    from .protocol import PROTOCOL
+
+    p = PROTOCOL if protocol is None else protocol
+    meta = result.meta
+    tf, uf = _m.frame_commands(result.t_capture, result.u_cmd)
+    rate = meta.get("rate_max")
+    lim = _m.limited_fractions(tf, uf, meta["u_min"], meta["u_max"], rate)
+    span = float(tf[-1] - tf[0]) if tf.size > 1 else 0.0
+    tv = float(np.abs(np.diff(uf, axis=0)).sum(axis=0).mean() / span) if span > 0 else 0.0
+    hf = _m.high_frequency_rms(tf, uf, p.chatter_cutoff_hz, start_s=start_s)
+    cycle = rate is not None and _m.limit_cycle(
+        tf, uf, rate, p.chatter_cutoff_hz, p.limit_cycle_window_s, p.limit_cycle_rate_share,
+        p.limit_cycle_rms_rad)
+    return {"saturated_fraction": _m.to_json_value(lim["range"]),
+            "limited_fraction": _m.to_json_value(lim["any"]), "chatter_deg": math.degrees(hf),
+            "limit_cycle": 1.0 if cycle else 0.0, "chatter_rad_s": tv}
+
+
 def trial_cost(result, weights: CostWeights) -> dict:
     """Cost of one tuning run and its terms (module notes).
 
@@ -285,17 +339,17 @@ def trial_cost(result, weights: CostWeights) -> dict:
     Returns
     -------
     dict
-        ``itae_mm_s2``, ``saturated_fraction``, ``chatter_rad_s`` and ``cost`` (mm s^2).
+        ``itae_mm_s2``, :func:`command_metrics`'s terms and ``cost`` (mm s^2; the failure cost
+        for a sustained limit cycle when ``weights.reject_limit_cycle``).
     """
     steps = result.meta.get("step_times") or (0.0,)
     value = itae(result.t, result.error, float(steps[-1]))
-    sat = saturated_fraction(result.u_cmd, result.meta["u_min"], result.meta["u_max"])
-    span = float(result.t[-1] - result.t[0]) if result.t.size > 1 else 0.0
-    tv = np.abs(np.diff(result.u_cmd, axis=0)).sum(axis=0).mean() if result.t.size > 1 else 0.0
-    chatter = float(tv / span) if span > 0 else 0.0
-    cost = value + weights.saturation * sat + weights.chatter * chatter
-    return {"itae_mm_s2": float(value), "saturated_fraction": float(sat), "chatter_rad_s": chatter,
-            "cost": float(cost)}
+    terms = command_metrics(result, float(steps[-1]))
+    limited = terms["limited_fraction"] or 0.0
+    cost = value + weights.saturation * limited + weights.chatter * terms["chatter_deg"]
+    if terms["limit_cycle"] and weights.reject_limit_cycle:
+        cost = max(cost, weights.failure_cost)
+    return {"itae_mm_s2": float(value), **terms, "cost": float(cost)}
 
 
 def _chatter_guard(controller, bound_rad_s: float):
@@ -374,9 +428,22 @@ def evaluate_trial(item: dict) -> dict:
             raise NonFiniteError(f"non-finite cost {out}")
     except (SofttripodError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         # The base scenario was checked before the tuning: what fails now is these parameters.
-        return {"itae_mm_s2": None, "saturated_fraction": None, "chatter_rad_s": None,
-                "cost": weights.failure_cost, "failure": f"{type(exc).__name__}: {exc}"}
+        return {**{k: None for k in _TERMS}, "cost": weights.failure_cost,
+                "failure": f"{type(exc).__name__}: {exc}"}
+    if out["limit_cycle"] and weights.reject_limit_cycle:
+        return {**out, "failure": "sustained limit cycle in the last "
+                                  f"{_protocol().limit_cycle_window_s:g} s (rejected)"}
     return {**out, "failure": None}
+
+
+#: The cost terms of a trial (tuning.json, tuned.toml's [tuning.result]).
+_TERMS = ("itae_mm_s2", "saturated_fraction", "limited_fraction", "chatter_deg", "limit_cycle",
+          "chatter_rad_s")
+
+
+def _protocol():
+    from .protocol import PROTOCOL
+    return PROTOCOL
 
 
 @dataclasses.dataclass
@@ -409,6 +476,27 @@ class ControllerTuning:
     terms: dict
     space: tuple
     history: list
+
+    @property
+    def best_so_far(self) -> list:
+        """The best cost after each trial (mm s^2): the tuning's convergence curve."""
+        return best_so_far([h["cost"] for h in self.history])
+
+
+def best_so_far(costs) -> list:
+    """Running minimum of a sequence of trial costs (mm s^2): where it flattens, more trials of
+    the same sampler stopped paying.
+
+    Parameters
+    ----------
+    costs : sequence of float
+        Trial costs in the order they were run.
+    """
+    out, best = [], math.inf
+    for c in costs:
+        best = min(best, float(c))
+        out.append(best)
+    return out
 
 
 @dataclasses.dataclass
@@ -454,7 +542,9 @@ class Tuning:
                 "seeds": list(self.seeds), "sampler": "optuna.samplers.TPESampler",
                 "optuna_version": optuna.__version__, "sampler_seed": self.sampler_seed,
                 "batch_size": self.batch_size,
-                "cost": "ITAE (mm s^2) + saturation * fraction at a limit + chatter * mean |du/dt| (rad/s)",
+                "cost": "ITAE (mm s^2) + saturation * fraction of frames at a range or rate limit "
+                        "+ chatter * command RMS above the cutoff (deg); a sustained limit cycle "
+                        "costs the failure cost",
                 "weights": dataclasses.asdict(self.weights), "result": cost}
         return {"tuning": meta, "controllers": self.tables()}
 
@@ -483,10 +573,13 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
 
     Parameters
     ----------
-    scenario : dict
-        The tuning scenario's table (a step reference); its [controller] is replaced by each
-        trial's, its ``run.seed`` (and ``sensor.seed`` if set) by each tuning seed.
-    base_dir : str or Path
+    scenario : dict or sequence of dict
+        The tuning case's scenario table (a step reference, or a constant one with a
+        disturbance), or several cases (e.g. the step and the push): every trial runs each case on
+        every seed and its cost is the mean over all those runs. Each case's [controller] is
+        replaced by each trial's, its ``run.seed`` (and ``sensor.seed`` if set) by each tuning
+        seed.
+    base_dir : str or Path, or a sequence of them (one per case)
         Where the scenario's relative paths start.
     controllers : dict of str to dict
         Variant name -> its ``[controller]`` table (the starting point; limits, differentiator
@@ -534,19 +627,27 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
                           f"seeds (the cost is averaged over them); got {seeds!r}")
     if not isinstance(controllers, dict) or not controllers:
         raise ConfigError("The 'controllers' parameter of tune_controllers must map names to tables")
-    if (scenario.get("reference") or {}).get("kind") != "step":
-        raise ConfigError("The tuning scenario must have a step reference (the ITAE counts from "
-                          "the step)")
-    base_dir = str(base_dir)
+    cases = list(scenario) if isinstance(scenario, (list, tuple)) else [scenario]
+    dirs = list(base_dir) if isinstance(base_dir, (list, tuple)) else [base_dir] * len(cases)
+    if not cases or len(dirs) != len(cases):
+        raise ConfigError("tune_controllers needs at least one tuning case and one base_dir per case")
+    for case in cases:
+        kind = (case.get("reference") or {}).get("kind")
+        if kind != "step" and not (kind in ("constant", "hold") and case.get("disturbance")):
+            raise ConfigError(f"The tuning case {case.get('name', '?')!r} must have a step reference "
+                              "(the ITAE counts from the step) or a constant one with a disturbance")
+    dirs = [None if d is None else str(d) for d in dirs]
+    runs = [(c, d, seed) for c, d in zip(cases, dirs) for seed in seeds]
 
-    def item(table: dict, seed: int) -> dict:
-        data = copy.deepcopy(scenario)
+    def item(table: dict, seed: int, case: dict | None = None, case_dir=None) -> dict:
+        data = copy.deepcopy(cases[0] if case is None else case)
         data["controller"] = copy.deepcopy(table)
         data.pop("differentiator", None)
         data.setdefault("run", {})["seed"] = seed
         if "seed" in data.get("sensor", {}):
             data["sensor"]["seed"] = seed
-        return {"scenario": data, "base_dir": base_dir, "weights": dataclasses.asdict(weights)}
+        return {"scenario": data, "base_dir": dirs[0] if case is None else case_dir,
+                "weights": dataclasses.asdict(weights)}
 
     # Identical variants (proposed and proposed_hosm) share one study: same sampler, same result.
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -556,7 +657,8 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
         space = parameter_space(table, spaces, name)
         start = _initial_point(table, space, name)
         try:
-            Scenario.from_dict(item(table, seeds[0])["scenario"], base_dir=base_dir)
+            for case, case_dir in zip(cases, dirs):
+                Scenario.from_dict(item(table, seeds[0], case, case_dir)["scenario"], base_dir=case_dir)
         except ConfigError as exc:
             raise ConfigError(f"controller {name!r} on the tuning scenario: {exc}") from exc
         key = json.dumps(table, sort_keys=True)
@@ -566,7 +668,7 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
         study = optuna.create_study(direction="minimize", sampler=_sampler(sampler_seed, budget))
         study.enqueue_trial(start)
         studies[key] = {"study": study, "table": table, "space": space, "history": []}
-    total = len(studies) * budget * len(seeds)
+    total = len(studies) * budget * len(runs)
     done = 0
     while any(len(s["history"]) < budget for s in studies.values()):
         asked = []
@@ -576,21 +678,22 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
                 point = {p.key: trial.suggest_float(p.key, p.low, p.high, log=p.log)
                          for p in entry["space"]}
                 asked.append((entry, trial, point))
-        items = [item(_with_params(entry["table"], point), seed)
-                 for entry, _, point in asked for seed in seeds]
+        items = [item(_with_params(entry["table"], point), seed, case, case_dir)
+                 for entry, _, point in asked for case, case_dir, seed in runs]
         results = list(map_fn(evaluate_trial, items))
         if len(results) != len(items):
             raise ParameterError(f"The 'map_fn' parameter of tune_controllers must return one result "
                                  f"per item; got {len(results)} for {len(items)}")
+        width = len(runs)
         for i, (entry, trial, point) in enumerate(asked):
-            runs = results[i * len(seeds):(i + 1) * len(seeds)]
-            cost = float(np.mean([r["cost"] for r in runs]))
+            done_runs = results[i * width:(i + 1) * width]
+            cost = float(np.mean([r["cost"] for r in done_runs]))
             entry["study"].tell(trial, cost)
-            terms = {k: (None if any(r[k] is None for r in runs) else float(np.mean([r[k] for r in runs])))
-                     for k in ("itae_mm_s2", "saturated_fraction", "chatter_rad_s")}
+            terms = {k: (None if any(r[k] is None for r in done_runs)
+                         else float(np.mean([r[k] for r in done_runs]))) for k in _TERMS}
             entry["history"].append({"params": point, "cost": cost, "terms": terms,
-                                     "failures": sum(r["failure"] is not None for r in runs),
-                                     "failure": next((r["failure"] for r in runs if r["failure"]), None)})
+                                     "failures": sum(r["failure"] is not None for r in done_runs),
+                                     "failure": next((r["failure"] for r in done_runs if r["failure"]), None)})
         done += len(items)
         if progress is not None:
             progress(done, total)
@@ -605,4 +708,59 @@ def tune_controllers(scenario: dict, base_dir, controllers: dict, budget: int, s
             initial_cost=history[0]["cost"], terms=dict(history[best]["terms"]),
             space=entry["space"], history=copy.deepcopy(history))
     return Tuning(out, budget, seeds, sampler_seed, batch_size, weights,
-                  str(scenario.get("name", "")))
+                  " + ".join(str(c.get("name", "")) for c in cases))
+
+
+@dataclasses.dataclass
+class RepeatedTuning:
+    """The same tuning under several sampler seeds: its own spread, and the best of them.
+
+    Parameters
+    ----------
+    runs : dict of int to Tuning
+        Sampler seed -> its tuning.
+    """
+
+    runs: dict
+
+    def best(self) -> Tuning:
+        """A :class:`Tuning` holding, per variant, the best result over the sampler seeds."""
+        seeds = list(self.runs)
+        first = self.runs[seeds[0]]
+        out = {}
+        for name in first.controllers:
+            out[name] = min((self.runs[s].controllers[name] for s in seeds), key=lambda t: t.cost)
+        return dataclasses.replace(first, controllers=out)
+
+    def spread(self) -> dict:
+        """Variant -> {"best_mm_s2": [best cost per sampler seed], "curves": [best-so-far per seed]}."""
+        first = self.runs[next(iter(self.runs))]
+        return {name: {"sampler_seeds": list(self.runs),
+                       "best_mm_s2": [self.runs[s].controllers[name].cost for s in self.runs],
+                       "curves": [self.runs[s].controllers[name].best_so_far for s in self.runs]}
+                for name in first.controllers}
+
+
+def tune_repeated(scenario, base_dir, controllers: dict, budget: int, seeds, sampler_seeds,
+                  batch_size: int = 2, weights: CostWeights | None = None, map_fn: Callable = map,
+                  spaces: dict | None = None) -> RepeatedTuning:
+    """:func:`tune_controllers` once per sampler seed (same cases, budget, cost and start).
+
+    Parameters
+    ----------
+    scenario, base_dir, controllers, budget, seeds, batch_size, weights, map_fn, spaces
+        As :func:`tune_controllers`.
+    sampler_seeds : sequence of int
+        The TPE sampler's seeds (>= 1 distinct).
+
+    Returns
+    -------
+    RepeatedTuning
+    """
+    sampler_seeds = [_check_int(s, "sampler_seeds", 0) for s in sampler_seeds]
+    if not sampler_seeds or len(set(sampler_seeds)) != len(sampler_seeds):
+        raise ConfigError(f"The 'sampler_seeds' parameter of tune_repeated must hold distinct "
+                          f"seeds; got {sampler_seeds!r}")
+    return RepeatedTuning({s: tune_controllers(scenario, base_dir, controllers, budget, seeds, s,
+                                               batch_size, weights, map_fn, spaces)
+                           for s in sampler_seeds})
