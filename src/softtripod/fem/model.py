@@ -235,6 +235,33 @@ class FemModel:
         return kernels.element_forces(self._law, x, v, beta, rotations, self._tets, self._grads,
                                       self._vol, self._mu, self._lam, out, rot_out)
 
+    def element_subset_forces(self, elements, x, v=None) -> np.ndarray:
+        """f_int(x) + beta K_w(x) v of the given elements only, mN, shape (N, 3).
+
+        Exact at every node all of whose elements are listed (e.g. the elements around a set of
+        Dirichlet nodes, for their reactions), at a fraction of a full evaluation's cost.
+        ``elements`` (int array), ``x`` (N, 3) mm, ``v`` (N, 3) mm/s or None (no damping).
+        Raises ``SimulationDiverged`` when a listed element is inverted. No other validation.
+        """
+        idx = np.asarray(elements, dtype=np.int64)
+        tets, grads = self._tets[idx], self._grads[idx]
+        vol, mu, lam = self._vol[idx], self._mu[idx], self._lam[idx]
+        out = np.zeros((self.n_nodes, 3))
+        x = np.ascontiguousarray(x, dtype=float)
+        beta = self.rayleigh_stiffness if v is not None else 0.0
+        if beta:
+            rot = np.empty((idx.size, 3, 3))
+            inverted = kernels.element_rotations(x, tets, grads, rot)
+            if not inverted:
+                _, inverted = kernels.element_forces(self._law, x, np.ascontiguousarray(v, float),
+                                                     beta, rot, tets, grads, vol, mu, lam, out,
+                                                     self._no_rotations)
+        else:
+            _, inverted = kernels.element_forces(self._law, x, x, 0.0, self._no_rotations, tets,
+                                                 grads, vol, mu, lam, out, self._no_rotations)
+        self._refuse_inverted(inverted, "FemModel.element_subset_forces")
+        return out
+
     def _node_rotations(self, rot_now: np.ndarray, rot_ref: np.ndarray) -> np.ndarray:
         """Per-node rotations (N, 3, 3) from element rotations at a reference to those now."""
         out = np.empty((self.n_nodes, 3, 3))

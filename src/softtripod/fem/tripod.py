@@ -227,6 +227,7 @@ class Tripod:
         self._arm_K2 = [K @ K for K in self._arm_K]
         self._arm_inwards = [-g.servo_inset_mm * g.radial(k) for k in range(3)]
         self._regions: dict[tuple[int, float], np.ndarray] = {}
+        self._clamp_elements = np.flatnonzero(np.isin(mesh.tets, self.fixed_nodes).any(axis=1))
 
     @property
     def n_nodes(self) -> int:
@@ -310,6 +311,58 @@ class Tripod:
             n = self._arm_ref[k].shape[0]
             axis = self.geometry.tangential(k)
             out[k, start:start + n] = np.cross(axis, (self._arm_ref[k] - c) @ R.T)
+            start += n
+        return out
+
+    def clamp_torques(self, model, x, v=None, a=None) -> np.ndarray:
+        """Torque each servo delivers to hold its clamp, N.mm, shape (3,), positive along +u.
+
+        The clamp nodes are Dirichlet nodes: the servo supplies the reaction r_j = f_int_j +
+        (D v)_j + m_j a_j - m_j g at each of them (elastic, damping and inertial forces of the
+        silicone on the node, less its weight). About servo k's axis a_k through c'_k (the axis
+        point in the working pose) the torque is tau_k = sum_j (a_k x (x_j - c'_k)) . r_j, which
+        at a static equilibrium is the derivative of the total potential energy (strain energy
+        minus the work of gravity) with the angle u_k: the free nodes' forces balance, so only
+        the clamp nodes' share of d(energy)/du = sum_j r_j . dx_j/du_k remains. Positive: the
+        silicone resists a rise of the arm and the servo pushes upwards.
+
+        Parameters
+        ----------
+        model : FemModel
+            The model whose forces act (its damping, masses and gravity).
+        x : array_like, shape (N, 3)
+            Node positions, mm.
+        v, a : array_like, shape (N, 3), optional
+            Node velocities (mm/s) and accelerations (mm/s^2); omitted = 0 (a static pose).
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            Torques, N.mm (forces are mN internally: 1 N.mm = 1000 mN.mm).
+
+        Raises
+        ------
+        SimulationDiverged
+            An element is inverted at x.
+        """
+        x = np.ascontiguousarray(x, dtype=float)
+        vv = None if v is None else np.ascontiguousarray(v, dtype=float)
+        # Only the elements touching a clamp node act on it.
+        forces = model.element_subset_forces(self._clamp_elements, x, vv)
+        nodes = self.fixed_nodes
+        masses = model.nodal_masses()[nodes, None]
+        reaction = forces[nodes] - masses * model.gravity_mm_s2[None, :]
+        if v is not None and model.rayleigh_mass:
+            reaction += model.rayleigh_mass * masses * vv[nodes]
+        if a is not None:
+            reaction += masses * np.asarray(a, float)[nodes]
+        out = np.empty(3)
+        start = 0
+        for k in range(3):
+            n = self._arm_ref[k].shape[0]
+            arm = x[nodes[start:start + n]] - (self._arm_centre[k] + self._arm_inwards[k])
+            axis = self.geometry.tangential(k)
+            out[k] = float(np.sum(np.cross(axis, arm) * reaction[start:start + n])) * 1e-3
             start += n
         return out
 

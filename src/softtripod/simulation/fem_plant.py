@@ -31,6 +31,7 @@ from ..errors import ConfigError, ParameterError, SimulationDiverged
 from ..fem.tripod import Tripod
 from .disturbances import AddedMass, Push
 from .plant import Plant
+from .servo_torque import SG90_STALL_TORQUE_NMM, TorqueServo, TorqueServoConfig
 
 __all__ = ["FemPlantConfig", "FemTripodPlant", "build_fem_plant", "shared_tripod",
            "DEFAULT_INTERNAL_DT_S"]
@@ -42,6 +43,11 @@ DEFAULT_NEWTON_TOL_MM = 1e-4
 
 #: Times an internal step may be halved when the integrator fails.
 _MAX_HALVINGS = 6
+#: Static stiffness of a clamp about its servo axis used by the stalled servo's rest search,
+#: N.mm/rad (the coarse mesh's at rest: 140-160; the search only needs its order).
+_YIELD_STIFFNESS = 150.0
+#: Largest angle change per iteration of that search, rad (about 3 deg).
+_REST_STEP_RAD = 0.05
 #: Successful internal steps after which a reduced step is tried at twice its size again.
 _REGROW_AFTER = 20
 
@@ -84,6 +90,15 @@ class FemPlantConfig:
         to 0.06 mm in a 15 deg servo step, see :mod:`softtripod.fem.tripod`).
     newton_tol_mm : float
         Newton's stopping tolerance on the largest nodal increment, mm (1e-4).
+    servo : str
+        "ideal" (default: the clamps take the commanded angles whatever the load) or "sg90":
+        the loaded servo of :mod:`softtripod.simulation.servo_torque` between the command and
+        the clamp (stall torque, torque-speed line, dead band, gear compliance, 50 Hz pulse
+        frame), driven by the clamp torque of the previous internal step.
+    servo_stall_torque_Nmm : float
+        Stall torque of the "sg90" servo, N.mm (176.5 = 1.8 kgf.cm at 4.8 V).
+    servo_gear_stiffness_Nmm_rad : float
+        Gear-train stiffness of the "sg90" servo, N.mm/rad (2000; an assumption).
     """
 
     mesh: Literal["coarse", "medium", "fine"] = "coarse"
@@ -97,9 +112,16 @@ class FemPlantConfig:
     internal_dt_s: float = DEFAULT_INTERNAL_DT_S
     top_piece_young_kPa: float = 2.5e4
     newton_tol_mm: float = DEFAULT_NEWTON_TOL_MM
+    servo: Literal["ideal", "sg90"] = "ideal"
+    servo_stall_torque_Nmm: float = SG90_STALL_TORQUE_NMM
+    servo_gear_stiffness_Nmm_rad: float = 2000.0
 
     def __post_init__(self):
         owner = "FemPlantConfig"
+        if self.servo not in ("ideal", "sg90"):
+            raise ParameterError(f"The 'servo' parameter of {owner} must be 'ideal' or 'sg90'; "
+                                 f"got {self.servo!r}")
+        self.torque_servo_config()  # checks the servo's numbers
         for name in ("young_kPa", "mass_kg", "internal_dt_s", "top_piece_young_kPa",
                      "newton_tol_mm"):
             check_positive(getattr(self, name), name, owner)
@@ -114,6 +136,11 @@ class FemPlantConfig:
         if self.internal_dt_s > 0.05:
             raise ParameterError(f"The 'internal_dt_s' parameter of {owner} must be <= 0.05 s; "
                                  f"got {self.internal_dt_s!r}")
+
+    def torque_servo_config(self) -> TorqueServoConfig:
+        """The loaded servo's parameters (used when ``servo = "sg90"``)."""
+        return TorqueServoConfig(stall_torque_Nmm=self.servo_stall_torque_Nmm,
+                                 gear_stiffness_Nmm_rad=self.servo_gear_stiffness_Nmm_rad)
 
 
 @functools.lru_cache(maxsize=8)
@@ -188,12 +215,56 @@ class _SubsteppingPlant(Plant):
         self.step_times_s: dict[str, float] = {}
         self.substep_halvings = 0
 
+    #: Fixed-point iterations of the loaded servos' rest angle at reset.
+    _SERVO_REST_ITERATIONS = 60
+
+    @abc.abstractmethod
+    def _static(self, u: np.ndarray) -> None:
+        """Put the state at the static equilibrium with the clamps at angles u (rad)."""
+
+    def _settle_servos(self, u0: np.ndarray) -> np.ndarray:
+        """With ``servo = "sg90"``: the clamp angles where the loaded servos, commanded u0 (rad),
+        hold the static pose (fixed point of theta = u0 - sag(tau(theta))); the state is left
+        there and the servo model reset. Returns the clamp angles (rad); u0 for an ideal servo.
+
+        A servo asked for more than its stall torque at u0 yields until the load falls to the
+        stall torque; ``servo_stalled_at_reset`` is True if even that found no hold.
+        """
+        self.servo_stalled_at_reset = False
+        if self.config.servo != "sg90":
+            self._tservo = None
+            return u0
+        servo = TorqueServo(self.config.torque_servo_config())
+        c = servo.config
+        theta = u0.copy()
+        # tau_load(theta) = tau_servo(theta) by a damped iteration whose slope bounds the true
+        # one (the clamp's static stiffness plus the servo's stall / band): it never overshoots
+        # the band's edge, where a Newton step would jump between the two slopes.
+        slope = _YIELD_STIFFNESS + c.stall_torque_Nmm / c.effective_band_rad
+        for _ in range(self._SERVO_REST_ITERATIONS):
+            tau = self.clamp_torque_Nmm
+            residual = tau - c.holding_torque_Nmm(u0, theta)
+            if np.max(np.abs(residual)) < 0.01:
+                break
+            theta = theta - np.clip(residual / slope, -_REST_STEP_RAD, _REST_STEP_RAD)
+            self._static(theta)
+        tau = self.clamp_torque_Nmm
+        self.servo_stalled_at_reset = bool(np.any(np.abs(tau) > c.stall_torque_Nmm * (1 + 1e-6)))
+        servo.reset(theta, tau, target_rad=u0)
+        self._tservo = servo
+        self._tau = tau
+        return theta
+
     def _start(self, u0: np.ndarray) -> None:
         """Clock and step bookkeeping of a reset at angles u0 (rad); sets P from ``_output``."""
+        self._cmd = u0.copy()
         self._u = u0.copy()
         self._u_prev = u0.copy()
         self._time = 0.0
         self._dt = self.config.internal_dt_s
+        u0 = self._settle_servos(u0)
+        self._u = u0.copy()
+        self._u_prev = u0.copy()
         self._last_h = None
         self._divisor = 1
         self._successes = 0
@@ -252,15 +323,18 @@ class _SubsteppingPlant(Plant):
             h = self._last_h
         self._last_h = h
         t0 = self._time
-        u_start = self._u
+        u_start = self._cmd if self._tservo is not None else self._u
         u_from = u_start
+        arm_start = self._u
         for j in range(1, n + 1):
             u_to = u_start + (u - u_start) * (j / n)
             self._advance(t0 + (j - 1) * h, h, u_from, u_to, 0)
             u_from = u_to
         tic = _time.perf_counter()
-        self._u_prev = u_start
-        self._u = u.copy()
+        self._u_prev = arm_start
+        self._cmd = u.copy()
+        if self._tservo is None:
+            self._u = u.copy()
         self._time = t0 + dt
         self._dt = dt
         self._P = self._output()
@@ -269,10 +343,26 @@ class _SubsteppingPlant(Plant):
 
     def _advance(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray,
                  depth: int) -> None:
-        """One internal step from t to t + h, halved (up to 6 times) where it fails."""
+        """One internal step from t to t + h, halved (up to 6 times) where it fails.
+
+        With a loaded servo, u_from and u_to are the commands; the servo turns them into the
+        clamp angles under the torque of the previous step (restored if the step fails)."""
+        servo = self._tservo
+        if servo is not None:
+            saved = (servo.motor.copy(), servo.target.copy(), servo.time, servo._next_pulse,
+                     servo.torque.copy())
+            arm_from = self._u
+            arm_to = servo.advance(u_to, self._tau, h)
+        else:
+            arm_from, arm_to = u_from, u_to
         try:
-            self._substep(t, h, u_from, u_to)
+            self._substep(t, h, arm_from, arm_to)
+            if servo is not None:
+                self._u = arm_to
+                self._tau = self.clamp_torque_Nmm
         except SimulationDiverged:
+            if servo is not None:
+                servo.motor, servo.target, servo.time, servo._next_pulse, servo.torque = saved
             if depth >= _MAX_HALVINGS:
                 raise
             self.substep_halvings += 1
@@ -301,9 +391,17 @@ class _SubsteppingPlant(Plant):
 
     @property
     def angles(self) -> np.ndarray:
-        """The arm angles now, rad, shape (3,)."""
+        """The clamps' (arm) angles now, rad, shape (3,): the commanded ones for an ideal servo."""
         self._require_reset()
         return self._u.copy()
+
+    def diagnostics(self) -> dict:
+        """``tau``: the clamp torques (N.mm, (3,); ``tau_1_Nmm`` .. in a run's log); with a
+        loaded servo also ``u_clamp``, the clamps' angles (rad; ``u_clamp_1_rad`` ..)."""
+        out = {"tau": self.clamp_torque_Nmm}
+        if self._tservo is not None:
+            out["u_clamp"] = self._u.copy()
+        return out
 
 
 class FemTripodPlant(_SubsteppingPlant):
@@ -406,6 +504,7 @@ class FemTripodPlant(_SubsteppingPlant):
         self._added = added
         self._pushes = [d for d in self.disturbances if isinstance(d, Push)]
         self.step_times_s = {"integrator": 0.0, "actuation": 0.0, "output": 0.0}
+        self._u_static = u0.copy()
         self._start(u0)
         return self._P.copy()
 
@@ -444,6 +543,20 @@ class FemTripodPlant(_SubsteppingPlant):
         """True positions of the three markers, shape (3, 3), mm; their centroid is P."""
         self._require_reset()
         return self.tripod.markers(self._integ.x)
+
+    @property
+    def clamp_torque_Nmm(self) -> np.ndarray:
+        """Torque each servo delivers to its clamp now, N.mm, shape (3,), positive along +u
+        (:meth:`Tripod.clamp_torques`: the elastic, damping and inertial reactions of the clamp
+        nodes, less their weight, about the servo axis)."""
+        self._require_reset()
+        integ = self._integ
+        return self.tripod.clamp_torques(self._model, integ.x, integ.v, integ.a)
+
+    def _static(self, u: np.ndarray) -> None:
+        x = self.tripod.continue_pose(self._model, self._u_static, self._integ.x, u)
+        self._u_static = u.copy()
+        self._integ.reset(x, np.zeros_like(x))
 
     def snapshot(self) -> np.ndarray:
         """Copy of the node positions now, mm, shape (N, 3) (for rendering)."""

@@ -53,6 +53,12 @@ class Plant(abc.ABC):
     def step(self, u, dt: float) -> np.ndarray:
         """Advance by ``dt`` seconds with arm angles ``u`` (rad, shape (3,)); return true P (mm), (3,)."""
 
+    def diagnostics(self) -> dict:
+        """The plant's own logged signals now (name -> array), e.g. the FEM plants' servo torques
+        ``tau`` (N.mm, (3,)); the closed-loop runner writes them as columns (``tau_1_Nmm``, ...).
+        Empty for plants without such signals."""
+        return {}
+
     @abc.abstractmethod
     def markers(self) -> np.ndarray:
         """True positions of the three markers on the top piece, shape (3, 3), mm; centroid = P."""

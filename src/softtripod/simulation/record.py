@@ -26,8 +26,11 @@ __all__ = ["RunResult", "DIAGNOSTIC_UNITS"]
 _AXES = ("x", "y", "z")
 #: Units of the controllers' usual diagnostics, for column names.
 DIAGNOSTIC_UNITS = {"P_hat": "mm", "P_dot_hat": "mm_s", "P_ddot_hat": "mm_s2", "d_hat": "mm_s2",
-                    "e": "mm", "e_dot": "mm_s", "u_raw": "rad", "z": "mm", "s": "mm_s"}
-_DIAG_RE = re.compile(r"^(?P<name>.+)_(?P<axis>x|y|z|\d+)(?:_(?P<unit>mm|mm_s|mm_s2|rad))?$")
+                    "e": "mm", "e_dot": "mm_s", "u_raw": "rad", "z": "mm", "s": "mm_s",
+                    "tau": "Nmm", "u_clamp": "rad"}
+#: Signals indexed by servo (1-3) rather than by axis (x, y, z).
+_PER_SERVO = ("tau", "u_clamp")
+_DIAG_RE = re.compile(r"^(?P<name>.+)_(?P<axis>x|y|z|\d+)(?:_(?P<unit>mm|mm_s|mm_s2|rad|Nmm))?$")
 
 
 def _fixed_columns() -> list[str]:
@@ -45,7 +48,10 @@ _FIXED = _fixed_columns()
 
 def _diag_columns(name: str, width: int) -> list[str]:
     unit = DIAGNOSTIC_UNITS.get(name)
-    labels = _AXES if width == 3 else [str(i) for i in range(width)]
+    if name in _PER_SERVO and width == 3:
+        labels = ("1", "2", "3")
+    else:
+        labels = _AXES if width == 3 else [str(i) for i in range(width)]
     return [f"{name}_{lab}" + (f"_{unit}" if unit else "") for lab in labels]
 
 
@@ -192,7 +198,10 @@ class RunResult:
         -------
         dict
             ``settling_time_s``, ``overshoot_mm``, ``iae_mm_s``, ``rms_error_mm``, ``max_error_mm``,
-            ``recovery_time_s``, ``steady_state_error_mm``, ``saturated_fraction``.
+            ``recovery_time_s``, ``steady_state_error_mm``, ``saturated_fraction``; with a
+            logged servo torque (``tau``, the FEM plants) also ``peak_torque_Nmm``,
+            ``rms_torque_Nmm`` (the most loaded servo's) and both over the SG90's stall torque
+            (``peak_torque_over_stall``, ``rms_torque_over_stall``).
         """
         t, err = self.t, self.error
         steps = self.meta.get("step_times", ())
@@ -223,4 +232,15 @@ class RunResult:
                                                               self.meta["u_max"])
         else:
             out["saturated_fraction"] = None
+        tau = self.diagnostics.get("tau")
+        if tau is not None and np.isfinite(tau).any():
+            # The servos' load (FEM plants): largest |torque| and RMS torque over the run, N.mm,
+            # of the most loaded servo, and both against the SG90's stall torque.
+            from .servo_torque import SG90_STALL_TORQUE_NMM
+            rows = np.isfinite(tau).all(axis=1)
+            mag = np.abs(tau[rows])
+            out["peak_torque_Nmm"] = float(mag.max())
+            out["rms_torque_Nmm"] = float(np.sqrt(np.mean(mag ** 2, axis=0)).max())
+            out["peak_torque_over_stall"] = out["peak_torque_Nmm"] / SG90_STALL_TORQUE_NMM
+            out["rms_torque_over_stall"] = out["rms_torque_Nmm"] / SG90_STALL_TORQUE_NMM
         return {k: _m.to_json_value(v) for k, v in out.items()}

@@ -45,6 +45,7 @@ from .disturbances import AddedMass, Push
 from .fem_plant import (DEFAULT_INTERNAL_DT_S, DEFAULT_NEWTON_TOL_MM, FemPlantConfig,
                         FemTripodPlant, _SubsteppingPlant)
 from .plant import Plant
+from .servo_torque import SG90_STALL_TORQUE_NMM
 
 __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "reduced_model",
            "TrainingRun", "training_runs", "holdout_runs", "collect_snapshots",
@@ -78,6 +79,8 @@ class ReducedPlantConfig:
         Largest internal step, s (0.01).
     newton_tol_mm : float
         Newton's stopping tolerance on |dq|_2 (a bound of the largest nodal increment), mm (1e-4).
+    servo, servo_stall_torque_Nmm, servo_gear_stiffness_Nmm_rad
+        The servo between the command and the clamps, as :class:`FemPlantConfig`.
     model : str, optional
         Path of a reduced model (.npz) for this tripod; default: built on first use and cached.
     """
@@ -93,6 +96,9 @@ class ReducedPlantConfig:
     internal_dt_s: float = DEFAULT_INTERNAL_DT_S
     top_piece_young_kPa: float = 2.5e4
     newton_tol_mm: float = DEFAULT_NEWTON_TOL_MM
+    servo: Literal["ideal", "sg90"] = "ideal"
+    servo_stall_torque_Nmm: float = SG90_STALL_TORQUE_NMM
+    servo_gear_stiffness_Nmm_rad: float = 2000.0
     model: str | None = None
 
     def __post_init__(self):
@@ -643,6 +649,29 @@ class ReducedTripodPlant(_SubsteppingPlant):
         """Positions of the three markers, shape (3, 3), mm; their centroid is P."""
         self._require_reset()
         return self._markers.copy()
+
+    @property
+    def clamp_torque_Nmm(self) -> np.ndarray:
+        """Torque each servo delivers to its clamp now, N.mm, shape (3,), positive along +u.
+
+        The full model's clamp reactions (:meth:`Tripod.clamp_torques`) on the reconstructed
+        state: positions and velocities from the basis, accelerations from q''. One full force
+        evaluation per call (about a Newton iteration of the full model).
+        """
+        self._require_reset()
+        rom = self.reduced
+        a = np.zeros_like(rom.xbar)
+        a[rom.free_nodes] = rom.V @ self._qdd
+        return self.tripod.clamp_torques(rom._model, self.snapshot(), self.velocities(), a)
+
+    def _static(self, u: np.ndarray) -> None:
+        rom = self.reduced
+        load = None if np.array_equal(self._gravity, rom.gravity_r) else self._gravity
+        self._q = rom.static_pose(u, load)
+        self._qd = np.zeros(rom.r)
+        self._qdd = np.zeros(rom.r)
+        self._rot = rom.element_rotations(self._q, u)
+        self._x_old = rom.local_positions(self._q, u)
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]:

@@ -432,6 +432,8 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, 
     newest = None
     started = False
     log = _Log()
+    # Plants with signals of their own (the FEM plants' servo torques) log them on each row.
+    plant_diagnostics = type(plant).diagnostics is not Plant.diagnostics
     frames = dropped = 0
     report_every = max(1, n_steps // 100)
 
@@ -472,6 +474,8 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference, 
                     command = np.asarray(controller.step(sample.position_mm, sample.t_capture_s, ref_c,
                                                          fed), float).copy()
                     diag = {k: np.array(v, float) for k, v in controller.diagnostics().items()}
+                if plant_diagnostics:
+                    diag.update((k, np.array(v, float)) for k, v in plant.diagnostics().items())
                 log.add(diag, t=t, t_capture=sample.t_capture_s, P_true=plant.position,
                         P_meas=sample.position_mm, reference=reference.evaluate(t), u_cmd=command.copy(),
                         u_applied=true_hist[n].copy(), u_feedback=np.array(fed, float))
