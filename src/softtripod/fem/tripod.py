@@ -167,13 +167,16 @@ class Tripod:
         Rayleigh damping coefficient on the stiffness matrix, s (SOFA used 0.005-0.05).
     mesh : TripodMesh, optional
         A mesh to use instead of ``mesh_tripod(level, geometry)``.
+    marker_height_mm : float, optional
+        Height of the markers above the top face, mm (>= 0; default the geometry's
+        ``marker_height_mm``, 5). Only the output depends on it: the mesh and the poses do not.
     """
 
     def __init__(self, geometry: TripodGeometry | None = None, level: str = "coarse",
                  young_kPa: float = 250.0, poisson: float = 0.45, mass_kg: float = 0.032,
                  law: str = "neo-hookean", top_piece_young_kPa: float = 2.5e4,
                  rayleigh_mass: float = 0.0, rayleigh_stiffness: float = 0.01,
-                 mesh: TripodMesh | None = None):
+                 mesh: TripodMesh | None = None, marker_height_mm: float | None = None):
         owner = "Tripod"
         self.geometry = TripodGeometry() if geometry is None else geometry
         if level not in MESH_LEVELS:
@@ -191,6 +194,9 @@ class Tripod:
         self.rayleigh_mass = check_nonnegative(rayleigh_mass, "rayleigh_mass", owner)
         self.rayleigh_stiffness = check_nonnegative(rayleigh_stiffness, "rayleigh_stiffness", owner)
         self.mesh = mesh_tripod(level, self.geometry) if mesh is None else mesh
+        self.marker_height_mm = (self.geometry.marker_height_mm if marker_height_mm is None
+                                 else check_nonnegative(marker_height_mm, "marker_height_mm",
+                                                        owner))
         self._setup_regions()
 
     # --- mesh regions -------------------------------------------------------------------------
@@ -210,6 +216,7 @@ class Tripod:
         free[self.fixed_nodes] = False
         self.free_mask = free
         self._marker_ref = g.marker_reference()
+        self._marker_ref[:, 1] = g.top_y_mm + self.marker_height_mm
         self._top_ref = mesh.nodes[self.top_nodes]
         self._top_centre = self._top_ref.mean(axis=0)
         self._top_centred = self._top_ref - self._top_centre

@@ -99,6 +99,22 @@ class FemPlantConfig:
         Stall torque of the "sg90" servo, N.mm (176.5 = 1.8 kgf.cm at 4.8 V).
     servo_gear_stiffness_Nmm_rad : float
         Gear-train stiffness of the "sg90" servo, N.mm/rad (2000; an assumption).
+    damping_ratio : float, optional
+        Modal damping ratio (0 < zeta < 1). When given, the Rayleigh pair (``mass_damping``,
+        ``damping``) is replaced by the one that gives this ratio at the two modes
+        ``damping_modes`` of the rest pose (:func:`softtripod.fem.modes.rayleigh_for_ratios`);
+        silicone rubbers' loss factors of 0.1-0.3 put it at 0.05-0.15 (docs/fem.md). Default
+        None: ``damping`` and ``mass_damping`` as given.
+    damping_modes : tuple of 2 ints
+        The rest pose's modes (1 = lowest) at which ``damping_ratio`` is met exactly ((1, 6):
+        the first six, 50-85 Hz on the coarse mesh, then lie within 0.10-0.16 for 0.1).
+    marker_height_mm : float
+        Height of the markers above the top face, mm (>= 0; 5). SOFA's tutorial tracks a frame
+        at the top face's centre (0 mm); docs/fem.md measures the sideways gain's change.
+    marker_carrier : str
+        "printed-ring" (default: the top piece's elements at ``top_piece_young_kPa``) or
+        "silicone" (the kit's photo shows a bare silicone top: the top region takes the
+        silicone's modulus, and the markers follow its best rigid fit).
     """
 
     mesh: Literal["coarse", "medium", "fine"] = "coarse"
@@ -115,9 +131,31 @@ class FemPlantConfig:
     servo: Literal["ideal", "sg90"] = "ideal"
     servo_stall_torque_Nmm: float = SG90_STALL_TORQUE_NMM
     servo_gear_stiffness_Nmm_rad: float = 2000.0
+    damping_ratio: float | None = None
+    damping_modes: tuple[int, int] = (1, 6)
+    marker_height_mm: float = 5.0
+    marker_carrier: Literal["printed-ring", "silicone"] = "printed-ring"
 
     def __post_init__(self):
         owner = "FemPlantConfig"
+        if self.damping_ratio is not None:
+            z = self.damping_ratio
+            if isinstance(z, bool) or not isinstance(z, (int, float)) or not 0.0 < z < 1.0:
+                raise ParameterError(f"The 'damping_ratio' parameter of {owner} must be in (0, 1); "
+                                     f"got {z!r}")
+        modes = tuple(self.damping_modes)
+        if (len(modes) != 2 or not all(isinstance(k, int) and not isinstance(k, bool)
+                                       for k in modes) or not 1 <= modes[0] < modes[1] <= 30):
+            raise ParameterError(f"The 'damping_modes' parameter of {owner} must be two "
+                                 f"increasing mode numbers in 1..30; got {self.damping_modes!r}")
+        object.__setattr__(self, "damping_modes", modes)
+        if self.marker_carrier not in ("printed-ring", "silicone"):
+            raise ParameterError(f"The 'marker_carrier' parameter of {owner} must be "
+                                 f"'printed-ring' or 'silicone'; got {self.marker_carrier!r}")
+        h = self.marker_height_mm
+        if isinstance(h, bool) or not isinstance(h, (int, float)) or not 0.0 <= h < 100.0:
+            raise ParameterError(f"The 'marker_height_mm' parameter of {owner} must be in "
+                                 f"[0, 100) mm; got {h!r}")
         if self.servo not in ("ideal", "sg90"):
             raise ParameterError(f"The 'servo' parameter of {owner} must be 'ideal' or 'sg90'; "
                                  f"got {self.servo!r}")
@@ -137,18 +175,60 @@ class FemPlantConfig:
             raise ParameterError(f"The 'internal_dt_s' parameter of {owner} must be <= 0.05 s; "
                                  f"got {self.internal_dt_s!r}")
 
+    def top_young_kPa(self) -> float:
+        """Young's modulus of the top region's elements, kPa (the silicone's when bare)."""
+        return self.young_kPa if self.marker_carrier == "silicone" else self.top_piece_young_kPa
+
+    def rayleigh(self) -> tuple[float, float]:
+        """(alpha 1/s, beta s) of the Rayleigh damping D = alpha M + beta K_w in use: from
+        ``damping_ratio`` when given (fitted at ``damping_modes`` of the rest pose), else
+        (``mass_damping``, ``damping``)."""
+        if self.damping_ratio is None:
+            return float(self.mass_damping), float(self.damping)
+        return _fitted_rayleigh(self.mesh, float(self.young_kPa), float(self.poisson),
+                                float(self.mass_kg), self.law, float(self.top_young_kPa()),
+                                float(self.damping_ratio), self.damping_modes)
+
+    def build_tripod(self) -> Tripod:
+        """A new :class:`Tripod` of this mesh, material, damping and marker height."""
+        alpha, beta = self.rayleigh()
+        return Tripod(level=self.mesh, young_kPa=self.young_kPa, poisson=self.poisson,
+                      mass_kg=self.mass_kg, law=self.law, top_piece_young_kPa=self.top_young_kPa(),
+                      rayleigh_mass=alpha, rayleigh_stiffness=beta,
+                      marker_height_mm=self.marker_height_mm)
+
     def torque_servo_config(self) -> TorqueServoConfig:
         """The loaded servo's parameters (used when ``servo = "sg90"``)."""
         return TorqueServoConfig(stall_torque_Nmm=self.servo_stall_torque_Nmm,
                                  gear_stiffness_Nmm_rad=self.servo_gear_stiffness_Nmm_rad)
 
 
+@functools.lru_cache(maxsize=16)
+def _fitted_rayleigh(mesh: str, young_kPa: float, poisson: float, mass_kg: float, law: str,
+                     top_young_kPa: float, zeta: float, modes: tuple[int, int]) -> tuple[float, float]:
+    """Rayleigh pair giving ``zeta`` at two modes of the rest pose (cached per material)."""
+    from ..fem.modes import modes_about, rayleigh_for_ratios
+    tripod = Tripod(level=mesh, young_kPa=young_kPa, poisson=poisson, mass_kg=mass_kg, law=law,
+                    top_piece_young_kPa=top_young_kPa)
+    found = modes_about(tripod.build_model(), tripod.fixed_nodes, tripod.assembled_pose(),
+                        n_modes=modes[1])
+    pick = [modes[0] - 1, modes[1] - 1]
+    return rayleigh_for_ratios(zeta, found.omega[pick], found.kappa[pick])
+
+
 @functools.lru_cache(maxsize=8)
-def _cached_tripod(mesh: str, young_kPa: float, poisson: float, mass_kg: float, law: str,
-                   top_piece_young_kPa: float, mass_damping: float, damping: float) -> Tripod:
-    return Tripod(level=mesh, young_kPa=young_kPa, poisson=poisson, mass_kg=mass_kg, law=law,
-                  top_piece_young_kPa=top_piece_young_kPa, rayleigh_mass=mass_damping,
-                  rayleigh_stiffness=damping)
+def _cached_tripod(config: "FemPlantConfig") -> Tripod:
+    return config.build_tripod()
+
+
+def _tripod_key(config: "FemPlantConfig") -> "FemPlantConfig":
+    """The config with only what the Tripod depends on (the integrator settings dropped)."""
+    return FemPlantConfig(mesh=config.mesh, young_kPa=float(config.young_kPa),
+                          poisson=float(config.poisson), mass_kg=float(config.mass_kg),
+                          law=config.law, top_piece_young_kPa=float(config.top_young_kPa()),
+                          mass_damping=float(config.mass_damping), damping=float(config.damping),
+                          damping_ratio=config.damping_ratio, damping_modes=config.damping_modes,
+                          marker_height_mm=float(config.marker_height_mm))
 
 
 def shared_tripod(config: FemPlantConfig) -> Tripod:
@@ -161,11 +241,10 @@ def shared_tripod(config: FemPlantConfig) -> Tripod:
     Parameters
     ----------
     config : FemPlantConfig
-        Mesh level and material (the integrator settings do not enter the key).
+        Mesh level, material, damping and markers (the integrator and servo settings do not
+        enter the key).
     """
-    return _cached_tripod(config.mesh, float(config.young_kPa), float(config.poisson),
-                          float(config.mass_kg), config.law, float(config.top_piece_young_kPa),
-                          float(config.mass_damping), float(config.damping))
+    return _cached_tripod(_tripod_key(config))
 
 
 def build_fem_plant(table: dict, disturbances=(), path: str = "plant") -> "FemTripodPlant":
@@ -438,11 +517,7 @@ class FemTripodPlant(_SubsteppingPlant):
         """The :class:`~softtripod.fem.tripod.Tripod` (mesh, actuation, markers), built on first use."""
         if self._tripod is None:
             self._check()
-            c = self.config
-            self._tripod = Tripod(level=c.mesh, young_kPa=c.young_kPa, poisson=c.poisson,
-                                  mass_kg=c.mass_kg, law=c.law,
-                                  top_piece_young_kPa=c.top_piece_young_kPa,
-                                  rayleigh_mass=c.mass_damping, rayleigh_stiffness=c.damping)
+            self._tripod = self.config.build_tripod()
         return self._tripod
 
     @property

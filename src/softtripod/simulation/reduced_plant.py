@@ -81,6 +81,8 @@ class ReducedPlantConfig:
         Newton's stopping tolerance on |dq|_2 (a bound of the largest nodal increment), mm (1e-4).
     servo, servo_stall_torque_Nmm, servo_gear_stiffness_Nmm_rad
         The servo between the command and the clamps, as :class:`FemPlantConfig`.
+    damping_ratio, damping_modes, marker_height_mm, marker_carrier
+        Damping by modal ratio and the markers, as :class:`FemPlantConfig`.
     model : str, optional
         Path of a reduced model (.npz) for this tripod; default: built on first use and cached.
     """
@@ -99,6 +101,10 @@ class ReducedPlantConfig:
     servo: Literal["ideal", "sg90"] = "ideal"
     servo_stall_torque_Nmm: float = SG90_STALL_TORQUE_NMM
     servo_gear_stiffness_Nmm_rad: float = 2000.0
+    damping_ratio: float | None = None
+    damping_modes: tuple[int, int] = (1, 6)
+    marker_height_mm: float = 5.0
+    marker_carrier: Literal["printed-ring", "silicone"] = "printed-ring"
     model: str | None = None
 
     def __post_init__(self):
@@ -140,10 +146,7 @@ def build_reduced_plant(table: dict, disturbances=(), path: str = "plant",
 
 
 def _tripod_of(config: FemPlantConfig) -> Tripod:
-    return Tripod(level=config.mesh, young_kPa=config.young_kPa, poisson=config.poisson,
-                  mass_kg=config.mass_kg, law=config.law,
-                  top_piece_young_kPa=config.top_piece_young_kPa,
-                  rayleigh_mass=config.mass_damping, rayleigh_stiffness=config.damping)
+    return config.build_tripod()
 
 
 # --- training inputs ----------------------------------------------------------------------------
