@@ -301,3 +301,22 @@ def test_validation_report_from_a_relative_folder(trained, tmp_path, monkeypatch
     assert np.isfinite(row["sensitivity"]["rms_pct"]) and np.isfinite(row["rms_pct"])
     text = (tmp_path / "rom-report" / "report.md").read_text()
     assert "open loop" in text and "sensitivity" in text
+
+
+def test_reduced_plant_reports_the_clamp_torque_and_drives_a_loaded_servo(trained):
+    tripod, rom, _ = trained
+    full = FemTripodPlant(FemPlantConfig(), tripod=tripod)
+    red = ReducedTripodPlant(ReducedPlantConfig(), model=rom)
+    full.reset(np.zeros(3))
+    red.reset(np.zeros(3))
+    np.testing.assert_allclose(red.clamp_torque_Nmm, full.clamp_torque_Nmm, rtol=0.02)
+    assert set(red.diagnostics()) == {"tau"}
+    loaded = ReducedTripodPlant(ReducedPlantConfig(servo="sg90"), model=rom)
+    loaded.reset(np.zeros(3))
+    c = loaded.config.fem_config().torque_servo_config()
+    np.testing.assert_allclose(loaded.clamp_torque_Nmm,
+                               c.holding_torque_Nmm(np.zeros(3), loaded.angles), atol=0.05)
+    for _ in range(10):
+        loaded.step(np.radians([10.0, 0.0, 0.0]), 1 / 240)
+    assert set(loaded.diagnostics()) == {"tau", "u_clamp"}
+    assert np.isfinite(loaded.position).all()

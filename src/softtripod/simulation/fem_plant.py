@@ -94,7 +94,7 @@ class FemPlantConfig:
         "ideal" (default: the clamps take the commanded angles whatever the load) or "sg90":
         the loaded servo of :mod:`softtripod.simulation.servo_torque` between the command and
         the clamp (stall torque, torque-speed line, dead band, gear compliance, 50 Hz pulse
-        frame), driven by the clamp torque of the previous internal step.
+        frame), driven by the clamps' elastic torque at the end of the previous internal step.
     servo_stall_torque_Nmm : float
         Stall torque of the "sg90" servo, N.mm (176.5 = 1.8 kgf.cm at 4.8 V).
     servo_gear_stiffness_Nmm_rad : float
@@ -298,13 +298,24 @@ class _SubsteppingPlant(Plant):
     _SERVO_REST_ITERATIONS = 60
 
     @abc.abstractmethod
+    def _elastic_clamp_torque(self) -> np.ndarray:
+        """The clamp torques of the current positions alone (elastic and weight), N.mm, (3,).
+
+        What drives the loaded servo: the damping and inertial reactions of the clamp nodes
+        scale with 1 / h within an implicit step (a sudden turn of the clamp meets the
+        neighbouring elements' damping at once), and fed back explicitly they make the servo
+        loop unstable; their share of the torque is transient and is logged, not fed back.
+        """
+
+    @abc.abstractmethod
     def _static(self, u: np.ndarray) -> None:
         """Put the state at the static equilibrium with the clamps at angles u (rad)."""
 
     def _settle_servos(self, u0: np.ndarray) -> np.ndarray:
         """With ``servo = "sg90"``: the clamp angles where the loaded servos, commanded u0 (rad),
-        hold the static pose (fixed point of theta = u0 - sag(tau(theta))); the state is left
-        there and the servo model reset. Returns the clamp angles (rad); u0 for an ideal servo.
+        hold the static pose (load torque = the servo's holding torque at theta); the state is
+        left there and the servo model reset. Returns the clamp angles (rad); u0 for an ideal
+        servo.
 
         A servo asked for more than its stall torque at u0 yields until the load falls to the
         stall torque; ``servo_stalled_at_reset`` is True if even that found no hold.
@@ -438,7 +449,7 @@ class _SubsteppingPlant(Plant):
             self._substep(t, h, arm_from, arm_to)
             if servo is not None:
                 self._u = arm_to
-                self._tau = self.clamp_torque_Nmm
+                self._tau = self._elastic_clamp_torque()
         except SimulationDiverged:
             if servo is not None:
                 servo.motor, servo.target, servo.time, servo._next_pulse, servo.torque = saved
@@ -627,6 +638,9 @@ class FemTripodPlant(_SubsteppingPlant):
         self._require_reset()
         integ = self._integ
         return self.tripod.clamp_torques(self._model, integ.x, integ.v, integ.a)
+
+    def _elastic_clamp_torque(self) -> np.ndarray:
+        return self.tripod.clamp_torques(self._model, self._integ.x)
 
     def _static(self, u: np.ndarray) -> None:
         x = self.tripod.continue_pose(self._model, self._u_static, self._integ.x, u)

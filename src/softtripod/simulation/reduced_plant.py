@@ -110,6 +110,10 @@ class ReducedPlantConfig:
     def __post_init__(self):
         self.fem_config()  # the same checks as the full plant's
 
+    def torque_servo_config(self):
+        """The loaded servo's parameters, as :meth:`FemPlantConfig.torque_servo_config`."""
+        return self.fem_config().torque_servo_config()
+
     def fem_config(self) -> FemPlantConfig:
         """The full plant's configuration of the same tripod."""
         fields = {f.name for f in dataclasses.fields(FemPlantConfig)}
@@ -667,6 +671,9 @@ class ReducedTripodPlant(_SubsteppingPlant):
         a[rom.free_nodes] = rom.V @ self._qdd
         return self.tripod.clamp_torques(rom._model, self.snapshot(), self.velocities(), a)
 
+    def _elastic_clamp_torque(self) -> np.ndarray:
+        return self.tripod.clamp_torques(self.reduced._model, self.snapshot())
+
     def _static(self, u: np.ndarray) -> None:
         rom = self.reduced
         load = None if np.array_equal(self._gravity, rom.gravity_r) else self._gravity
@@ -675,6 +682,8 @@ class ReducedTripodPlant(_SubsteppingPlant):
         self._qdd = np.zeros(rom.r)
         self._rot = rom.element_rotations(self._q, u)
         self._x_old = rom.local_positions(self._q, u)
+        self._u = u.copy()        # the clamps' angles, for the reconstruction
+        self._u_prev = u.copy()
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]:

@@ -27,7 +27,10 @@ load is τ, the torque the servo delivers to the clamp
   commanded angle (in the sense of the load); past |τ| = τ_s no angle holds and the arm yields
   until the load falls to the stall torque.
 
-Over one internal step h the load τ is held at its value at the start of the step (the plant's
+The load that drives the model is the clamp's elastic torque (positions alone, weight included)
+at the end of the previous internal step; the damping and inertial shares of the reaction, which
+scale with 1 / h inside an implicit step and make the explicit coupling unstable, are logged but
+not fed back. Over one internal step h the load τ is held at its value at the start of the step (the plant's
 step is 1-10 ms; the loop's time constant e_p' / ω_0 is about 23 ms): the loop's gain per step,
 ω_0 h k / τ_s with k the clamp's stiffness within a step, is about 0.3 at h = 4.2 ms.
 
