@@ -439,7 +439,7 @@ class _SubsteppingPlant(Plant):
         clamp angles under the torque of the previous step (restored if the step fails)."""
         servo = self._tservo
         if servo is not None:
-            saved = (servo.motor.copy(), servo.target.copy(), servo.time, servo._next_pulse,
+            saved = (servo.angle.copy(), servo.target.copy(), servo.time, servo._next_pulse,
                      servo.torque.copy())
             arm_from = self._u
             arm_to = servo.advance(u_to, self._tau, h)
@@ -452,7 +452,7 @@ class _SubsteppingPlant(Plant):
                 self._tau = self._elastic_clamp_torque()
         except SimulationDiverged:
             if servo is not None:
-                servo.motor, servo.target, servo.time, servo._next_pulse, servo.torque = saved
+                servo.angle, servo.target, servo.time, servo._next_pulse, servo.torque = saved
             if depth >= _MAX_HALVINGS:
                 raise
             self.substep_halvings += 1

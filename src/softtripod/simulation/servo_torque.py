@@ -146,13 +146,13 @@ class TorqueServo:
     def reset(self, arm_rad, torque_Nmm, target_rad=None) -> None:
         """Start holding: arms at ``arm_rad`` (rad, (3,)) under ``torque_Nmm`` (N.mm, (3,)).
 
-        The motor side is put where it holds that torque at rest; the pulse clock starts at 0
-        with ``target_rad`` (default: the angle that holds the arms there).
+        The pulse clock starts at 0 with the target ``target_rad`` (default: the command that
+        holds the arms there under that torque, :meth:`TorqueServoConfig.sag_rad` above them).
         """
         c = self.config
         arm = as_vector(arm_rad, "arm_rad", "TorqueServo.reset", 3)
         tau = as_vector(torque_Nmm, "torque_Nmm", "TorqueServo.reset", 3)
-        self.motor = arm.copy()
+        self.angle = arm.copy()
         self.target = arm + c.sag_rad(tau)
         if target_rad is not None:
             self.target = as_vector(target_rad, "target_rad", "TorqueServo.reset", 3).copy()
@@ -162,7 +162,7 @@ class TorqueServo:
 
     def arm(self) -> np.ndarray:
         """Arm angles, rad, (3,)."""
-        return self.motor.copy()
+        return self.angle.copy()
 
     def advance(self, command_rad, torque_Nmm, h: float) -> np.ndarray:
         """Advance by ``h`` s under the load ``torque_Nmm`` (N.mm, (3,), held over the step).
@@ -186,7 +186,7 @@ class TorqueServo:
         return self.arm()
 
     def _move(self, tau: np.ndarray, h: float) -> None:
-        """θ_m for ``h`` s at constant load, in sub-steps of at most ``_SUBSTEP_S``.
+        """θ for ``h`` s at constant load, in sub-steps of at most ``_SUBSTEP_S``.
 
         Within the proportional band each sub-step is exact (an exponential towards the band's
         fixed point ψ - sign(e) b - e_p' τ / τ_s); saturated or in the dead band the speed is
@@ -203,7 +203,7 @@ class TorqueServo:
         for i in range(3):
             load = float(tau[i]) / c.stall_torque_Nmm
             psi = float(self.target[i])
-            theta = float(self.motor[i])
+            theta = float(self.angle[i])
             for _ in range(n):
                 e = psi - theta
                 mag = abs(e)
@@ -214,7 +214,7 @@ class TorqueServo:
                 else:
                     fixed = psi - (b if e > 0 else -b) - ep * load
                     theta = fixed + (theta - fixed) * decay
-            self.motor[i] = theta
+            self.angle[i] = theta
 
 
 #: Largest sub-step of the servo's motion, s.
