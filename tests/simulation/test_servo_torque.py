@@ -156,3 +156,21 @@ def test_marker_height_and_carrier_are_plant_keys():
         build_fem_plant({"kind": "fem", "marker_height_mm": -1.0})
     with pytest.raises(Exception, match="marker_carrier"):
         build_fem_plant({"kind": "fem", "marker_carrier": "glue"})
+
+
+@pytest.mark.parametrize("config", [FemPlantConfig(),
+                                    FemPlantConfig(integrator="newmark", internal_dt_s=0.001,
+                                                   damping_ratio=0.1)],
+                         ids=["implicit-euler", "newmark"])
+def test_the_logged_torque_settles_to_the_static_one(config):
+    """After a ramp, the clamp reaction (with the clamps' differenced velocities) comes to the
+    static torque: Newmark's own alternating velocities of prescribed nodes are not used."""
+    plant = FemTripodPlant(config)
+    plant.reset()
+    u = np.radians([15.0, 0.0, 0.0])
+    for k in range(48):
+        plant.step(u * min(1.0, k / 12), 1 / 240)
+    tripod = plant.tripod
+    model = tripod.build_model()
+    static = tripod.clamp_torques(model, tripod.static_pose(u, model))
+    np.testing.assert_allclose(plant.clamp_torque_Nmm, static, rtol=0.01)

@@ -591,6 +591,8 @@ class FemTripodPlant(_SubsteppingPlant):
         self._pushes = [d for d in self.disturbances if isinstance(d, Push)]
         self.step_times_s = {"integrator": 0.0, "actuation": 0.0, "output": 0.0}
         self._u_static = u0.copy()
+        self._v_fixed = np.zeros((tripod.fixed_nodes.size, 3))
+        self._a_fixed = np.zeros_like(self._v_fixed)
         self._start(u0)
         return self._P.copy()
 
@@ -603,10 +605,17 @@ class FemTripodPlant(_SubsteppingPlant):
         force = self.tripod.push_force(self._pushes, t + h) if self._pushes else None
         tac = _time.perf_counter()
         times["actuation"] += tac - tic
+        start = self._integ.x[self.tripod.fixed_nodes]
         try:
             self._integ.step(h, fixed, force)
         finally:
             times["integrator"] += _time.perf_counter() - tac
+        # The clamps' velocity and acceleration by backward differences of their prescribed
+        # positions (what implicit Euler uses; Newmark's trapezoidal relations make a prescribed
+        # node's velocity and acceleration alternate from step to step).
+        v_fixed = (fixed - start) / h
+        self._a_fixed = (v_fixed - self._v_fixed) / h
+        self._v_fixed = v_fixed
 
     def _output(self) -> np.ndarray:
         x = self._integ.x
@@ -637,7 +646,10 @@ class FemTripodPlant(_SubsteppingPlant):
         nodes, less their weight, about the servo axis)."""
         self._require_reset()
         integ = self._integ
-        return self.tripod.clamp_torques(self._model, integ.x, integ.v, integ.a)
+        fixed = self.tripod.fixed_nodes
+        v, a = integ.v.copy(), integ.a.copy()
+        v[fixed], a[fixed] = self._v_fixed, self._a_fixed
+        return self.tripod.clamp_torques(self._model, integ.x, v, a)
 
     def _elastic_clamp_torque(self) -> np.ndarray:
         return self.tripod.clamp_torques(self._model, self._integ.x)
