@@ -31,6 +31,7 @@ from ..errors import ConfigError, ParameterError, SimulationDiverged
 from ..fem.tripod import Tripod
 from .disturbances import AddedMass, Push
 from .plant import Plant
+from .servo_torque import SG90_STALL_TORQUE_NMM, TorqueServo, TorqueServoConfig
 
 __all__ = ["FemPlantConfig", "FemTripodPlant", "build_fem_plant", "shared_tripod",
            "DEFAULT_INTERNAL_DT_S"]
@@ -42,6 +43,11 @@ DEFAULT_NEWTON_TOL_MM = 1e-4
 
 #: Times an internal step may be halved when the integrator fails.
 _MAX_HALVINGS = 6
+#: Static stiffness of a clamp about its servo axis used by the stalled servo's rest search,
+#: N.mm/rad (the coarse mesh's at rest: 140-160; the search only needs its order).
+_YIELD_STIFFNESS = 150.0
+#: Largest angle change per iteration of that search, rad (about 3 deg).
+_REST_STEP_RAD = 0.05
 #: Successful internal steps after which a reduced step is tried at twice its size again.
 _REGROW_AFTER = 20
 
@@ -96,6 +102,31 @@ class FemPlantConfig:
         Penalty stiffness per contact point of the silicone's surface, mN/mm (2000).
     friction : float
         Coulomb friction coefficient against the rigid parts (0.5).
+    servo : str
+        "ideal" (default: the clamps take the commanded angles whatever the load) or "sg90":
+        the loaded servo of :mod:`softtripod.simulation.servo_torque` between the command and
+        the clamp (stall torque, torque-speed line, dead band, gear compliance, 50 Hz pulse
+        frame), driven by the clamps' elastic torque at the end of the previous internal step.
+    servo_stall_torque_Nmm : float
+        Stall torque of the "sg90" servo, N.mm (176.5 = 1.8 kgf.cm at 4.8 V).
+    servo_gear_stiffness_Nmm_rad : float
+        Gear-train stiffness of the "sg90" servo, N.mm/rad (2000; an assumption).
+    damping_ratio : float, optional
+        Modal damping ratio (0 < zeta < 1). When given, the Rayleigh pair (``mass_damping``,
+        ``damping``) is replaced by the one that gives this ratio at the two modes
+        ``damping_modes`` of the rest pose (:func:`softtripod.fem.modes.rayleigh_for_ratios`);
+        silicone rubbers' loss factors of 0.1-0.3 put it at 0.05-0.15 (docs/fem.md). Default
+        None: ``damping`` and ``mass_damping`` as given.
+    damping_modes : tuple of 2 ints
+        The rest pose's modes (1 = lowest) at which ``damping_ratio`` is met exactly ((1, 6):
+        the first six, 50-85 Hz on the coarse mesh, then lie within 0.10-0.16 for 0.1).
+    marker_height_mm : float
+        Height of the markers above the top face, mm (>= 0; 5). SOFA's tutorial tracks a frame
+        at the top face's centre (0 mm); docs/fem.md measures the sideways gain's change.
+    marker_carrier : str
+        "printed-ring" (default: the top piece's elements at ``top_piece_young_kPa``) or
+        "silicone" (the kit's photo shows a bare silicone top: the top region takes the
+        silicone's modulus, and the markers follow its best rigid fit).
     """
 
     mesh: Literal["coarse", "medium", "fine"] = "coarse"
@@ -113,6 +144,13 @@ class FemPlantConfig:
     contact: bool = False
     contact_stiffness_mN_mm: float = 2000.0
     friction: float = 0.5
+    servo: Literal["ideal", "sg90"] = "ideal"
+    servo_stall_torque_Nmm: float = SG90_STALL_TORQUE_NMM
+    servo_gear_stiffness_Nmm_rad: float = 2000.0
+    damping_ratio: float | None = None
+    damping_modes: tuple[int, int] = (1, 6)
+    marker_height_mm: float = 5.0
+    marker_carrier: Literal["printed-ring", "silicone"] = "printed-ring"
 
     def __post_init__(self):
         owner = "FemPlantConfig"
@@ -126,6 +164,28 @@ class FemPlantConfig:
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
             raise ParameterError(f"The 'friction' parameter of {owner} must be >= 0; "
                                  f"got {value!r}")
+        if self.damping_ratio is not None:
+            z = self.damping_ratio
+            if isinstance(z, bool) or not isinstance(z, (int, float)) or not 0.0 < z < 1.0:
+                raise ParameterError(f"The 'damping_ratio' parameter of {owner} must be in (0, 1); "
+                                     f"got {z!r}")
+        modes = tuple(self.damping_modes)
+        if (len(modes) != 2 or not all(isinstance(k, int) and not isinstance(k, bool)
+                                       for k in modes) or not 1 <= modes[0] < modes[1] <= 30):
+            raise ParameterError(f"The 'damping_modes' parameter of {owner} must be two "
+                                 f"increasing mode numbers in 1..30; got {self.damping_modes!r}")
+        object.__setattr__(self, "damping_modes", modes)
+        if self.marker_carrier not in ("printed-ring", "silicone"):
+            raise ParameterError(f"The 'marker_carrier' parameter of {owner} must be "
+                                 f"'printed-ring' or 'silicone'; got {self.marker_carrier!r}")
+        h = self.marker_height_mm
+        if isinstance(h, bool) or not isinstance(h, (int, float)) or not 0.0 <= h < 100.0:
+            raise ParameterError(f"The 'marker_height_mm' parameter of {owner} must be in "
+                                 f"[0, 100) mm; got {h!r}")
+        if self.servo not in ("ideal", "sg90"):
+            raise ParameterError(f"The 'servo' parameter of {owner} must be 'ideal' or 'sg90'; "
+                                 f"got {self.servo!r}")
+        self.torque_servo_config()  # checks the servo's numbers
         for name in ("young_kPa", "mass_kg", "internal_dt_s", "top_piece_young_kPa",
                      "newton_tol_mm", "contact_stiffness_mN_mm"):
             check_positive(getattr(self, name), name, owner)
@@ -141,16 +201,66 @@ class FemPlantConfig:
             raise ParameterError(f"The 'internal_dt_s' parameter of {owner} must be <= 0.05 s; "
                                  f"got {self.internal_dt_s!r}")
 
+    def top_young_kPa(self) -> float:
+        """Young's modulus of the top region's elements, kPa (the silicone's when bare)."""
+        return self.young_kPa if self.marker_carrier == "silicone" else self.top_piece_young_kPa
+
+    def rayleigh(self) -> tuple[float, float]:
+        """(alpha 1/s, beta s) of the Rayleigh damping D = alpha M + beta K_w in use: from
+        ``damping_ratio`` when given (fitted at ``damping_modes`` of the rest pose), else
+        (``mass_damping``, ``damping``)."""
+        if self.damping_ratio is None:
+            return float(self.mass_damping), float(self.damping)
+        return _fitted_rayleigh(self.mesh, float(self.young_kPa), float(self.poisson),
+                                float(self.mass_kg), self.law, float(self.top_young_kPa()),
+                                float(self.damping_ratio), self.damping_modes, self.formulation)
+
+    def build_tripod(self) -> Tripod:
+        """A new :class:`Tripod` of this mesh, material, damping and marker height."""
+        alpha, beta = self.rayleigh()
+        return Tripod(level=self.mesh, young_kPa=self.young_kPa, poisson=self.poisson,
+                      mass_kg=self.mass_kg, law=self.law, top_piece_young_kPa=self.top_young_kPa(),
+                      rayleigh_mass=alpha, rayleigh_stiffness=beta,
+                      marker_height_mm=self.marker_height_mm, formulation=self.formulation,
+                      contact=self.contact, contact_stiffness_mN_mm=self.contact_stiffness_mN_mm,
+                      friction=self.friction)
+
+    def torque_servo_config(self) -> TorqueServoConfig:
+        """The loaded servo's parameters (used when ``servo = "sg90"``)."""
+        return TorqueServoConfig(stall_torque_Nmm=self.servo_stall_torque_Nmm,
+                                 gear_stiffness_Nmm_rad=self.servo_gear_stiffness_Nmm_rad)
+
+
+@functools.lru_cache(maxsize=16)
+def _fitted_rayleigh(mesh: str, young_kPa: float, poisson: float, mass_kg: float, law: str,
+                     top_young_kPa: float, zeta: float, modes: tuple[int, int],
+                     formulation: str = "standard") -> tuple[float, float]:
+    """Rayleigh pair giving ``zeta`` at two modes of the rest pose (cached per material)."""
+    from ..fem.modes import modes_about, rayleigh_for_ratios
+    tripod = Tripod(level=mesh, young_kPa=young_kPa, poisson=poisson, mass_kg=mass_kg, law=law,
+                    top_piece_young_kPa=top_young_kPa, formulation=formulation)
+    found = modes_about(tripod.build_model(), tripod.fixed_nodes, tripod.assembled_pose(),
+                        n_modes=modes[1])
+    pick = [modes[0] - 1, modes[1] - 1]
+    return rayleigh_for_ratios(zeta, found.omega[pick], found.kappa[pick])
+
 
 @functools.lru_cache(maxsize=8)
-def _cached_tripod(mesh: str, young_kPa: float, poisson: float, mass_kg: float, law: str,
-                   top_piece_young_kPa: float, mass_damping: float, damping: float,
-                   formulation: str = "standard", contact: bool = False,
-                   contact_stiffness_mN_mm: float = 2000.0, friction: float = 0.5) -> Tripod:
-    return Tripod(level=mesh, young_kPa=young_kPa, poisson=poisson, mass_kg=mass_kg, law=law,
-                  top_piece_young_kPa=top_piece_young_kPa, rayleigh_mass=mass_damping,
-                  rayleigh_stiffness=damping, formulation=formulation, contact=contact,
-                  contact_stiffness_mN_mm=contact_stiffness_mN_mm, friction=friction)
+def _cached_tripod(config: "FemPlantConfig") -> Tripod:
+    return config.build_tripod()
+
+
+def _tripod_key(config: "FemPlantConfig") -> "FemPlantConfig":
+    """The config with only what the Tripod depends on (the integrator settings dropped)."""
+    return FemPlantConfig(mesh=config.mesh, young_kPa=float(config.young_kPa),
+                          poisson=float(config.poisson), mass_kg=float(config.mass_kg),
+                          law=config.law, top_piece_young_kPa=float(config.top_young_kPa()),
+                          mass_damping=float(config.mass_damping), damping=float(config.damping),
+                          damping_ratio=config.damping_ratio, damping_modes=config.damping_modes,
+                          marker_height_mm=float(config.marker_height_mm),
+                          formulation=config.formulation, contact=bool(config.contact),
+                          contact_stiffness_mN_mm=float(config.contact_stiffness_mN_mm),
+                          friction=float(config.friction))
 
 
 def shared_tripod(config: FemPlantConfig) -> Tripod:
@@ -163,13 +273,10 @@ def shared_tripod(config: FemPlantConfig) -> Tripod:
     Parameters
     ----------
     config : FemPlantConfig
-        Mesh level and material (the integrator settings do not enter the key).
+        Mesh level, material, damping and markers (the integrator and servo settings do not
+        enter the key).
     """
-    return _cached_tripod(config.mesh, float(config.young_kPa), float(config.poisson),
-                          float(config.mass_kg), config.law, float(config.top_piece_young_kPa),
-                          float(config.mass_damping), float(config.damping),
-                          config.formulation, bool(config.contact),
-                          float(config.contact_stiffness_mN_mm), float(config.friction))
+    return _cached_tripod(_tripod_key(config))
 
 
 def build_fem_plant(table: dict, disturbances=(), path: str = "plant") -> "FemTripodPlant":
@@ -219,12 +326,67 @@ class _SubsteppingPlant(Plant):
         self.step_times_s: dict[str, float] = {}
         self.substep_halvings = 0
 
+    #: Fixed-point iterations of the loaded servos' rest angle at reset.
+    _SERVO_REST_ITERATIONS = 60
+
+    @abc.abstractmethod
+    def _elastic_clamp_torque(self) -> np.ndarray:
+        """The clamp torques of the current positions alone (elastic and weight), N.mm, (3,).
+
+        What drives the loaded servo: the damping and inertial reactions of the clamp nodes
+        scale with 1 / h within an implicit step (a sudden turn of the clamp meets the
+        neighbouring elements' damping at once), and fed back explicitly they make the servo
+        loop unstable; their share of the torque is transient and is logged, not fed back.
+        """
+
+    @abc.abstractmethod
+    def _static(self, u: np.ndarray) -> None:
+        """Put the state at the static equilibrium with the clamps at angles u (rad)."""
+
+    def _settle_servos(self, u0: np.ndarray) -> np.ndarray:
+        """With ``servo = "sg90"``: the clamp angles where the loaded servos, commanded u0 (rad),
+        hold the static pose (load torque = the servo's holding torque at theta); the state is
+        left there and the servo model reset. Returns the clamp angles (rad); u0 for an ideal
+        servo.
+
+        A servo asked for more than its stall torque at u0 yields until the load falls to the
+        stall torque; ``servo_stalled_at_reset`` is True if even that found no hold.
+        """
+        self.servo_stalled_at_reset = False
+        if self.config.servo != "sg90":
+            self._tservo = None
+            return u0
+        servo = TorqueServo(self.config.torque_servo_config())
+        c = servo.config
+        theta = u0.copy()
+        # tau_load(theta) = tau_servo(theta) by a damped iteration whose slope bounds the true
+        # one (the clamp's static stiffness plus the servo's stall / band): it never overshoots
+        # the band's edge, where a Newton step would jump between the two slopes.
+        slope = _YIELD_STIFFNESS + c.stall_torque_Nmm / c.effective_band_rad
+        for _ in range(self._SERVO_REST_ITERATIONS):
+            tau = self.clamp_torque_Nmm
+            residual = tau - c.holding_torque_Nmm(u0, theta)
+            if np.max(np.abs(residual)) < 0.01:
+                break
+            theta = theta - np.clip(residual / slope, -_REST_STEP_RAD, _REST_STEP_RAD)
+            self._static(theta)
+        tau = self.clamp_torque_Nmm
+        self.servo_stalled_at_reset = bool(np.any(np.abs(tau) > c.stall_torque_Nmm * (1 + 1e-6)))
+        servo.reset(theta, tau, target_rad=u0)
+        self._tservo = servo
+        self._tau = tau
+        return theta
+
     def _start(self, u0: np.ndarray) -> None:
         """Clock and step bookkeeping of a reset at angles u0 (rad); sets P from ``_output``."""
+        self._cmd = u0.copy()
         self._u = u0.copy()
         self._u_prev = u0.copy()
         self._time = 0.0
         self._dt = self.config.internal_dt_s
+        u0 = self._settle_servos(u0)
+        self._u = u0.copy()
+        self._u_prev = u0.copy()
         self._last_h = None
         self._divisor = 1
         self._successes = 0
@@ -283,15 +445,18 @@ class _SubsteppingPlant(Plant):
             h = self._last_h
         self._last_h = h
         t0 = self._time
-        u_start = self._u
+        u_start = self._cmd if self._tservo is not None else self._u
         u_from = u_start
+        arm_start = self._u
         for j in range(1, n + 1):
             u_to = u_start + (u - u_start) * (j / n)
             self._advance(t0 + (j - 1) * h, h, u_from, u_to, 0)
             u_from = u_to
         tic = _time.perf_counter()
-        self._u_prev = u_start
-        self._u = u.copy()
+        self._u_prev = arm_start
+        self._cmd = u.copy()
+        if self._tservo is None:
+            self._u = u.copy()
         self._time = t0 + dt
         self._dt = dt
         self._P = self._output()
@@ -300,10 +465,26 @@ class _SubsteppingPlant(Plant):
 
     def _advance(self, t: float, h: float, u_from: np.ndarray, u_to: np.ndarray,
                  depth: int) -> None:
-        """One internal step from t to t + h, halved (up to 6 times) where it fails."""
+        """One internal step from t to t + h, halved (up to 6 times) where it fails.
+
+        With a loaded servo, u_from and u_to are the commands; the servo turns them into the
+        clamp angles under the torque of the previous step (restored if the step fails)."""
+        servo = self._tservo
+        if servo is not None:
+            saved = (servo.angle.copy(), servo.target.copy(), servo.time, servo._next_pulse,
+                     servo.torque.copy())
+            arm_from = self._u
+            arm_to = servo.advance(u_to, self._tau, h)
+        else:
+            arm_from, arm_to = u_from, u_to
         try:
-            self._substep(t, h, u_from, u_to)
+            self._substep(t, h, arm_from, arm_to)
+            if servo is not None:
+                self._u = arm_to
+                self._tau = self._elastic_clamp_torque()
         except SimulationDiverged:
+            if servo is not None:
+                servo.angle, servo.target, servo.time, servo._next_pulse, servo.torque = saved
             if depth >= _MAX_HALVINGS:
                 raise
             self.substep_halvings += 1
@@ -332,9 +513,17 @@ class _SubsteppingPlant(Plant):
 
     @property
     def angles(self) -> np.ndarray:
-        """The arm angles now, rad, shape (3,)."""
+        """The clamps' (arm) angles now, rad, shape (3,): the commanded ones for an ideal servo."""
         self._require_reset()
         return self._u.copy()
+
+    def diagnostics(self) -> dict:
+        """``tau``: the clamp torques (N.mm, (3,); ``tau_1_Nmm`` .. in a run's log); with a
+        loaded servo also ``u_clamp``, the clamps' angles (rad; ``u_clamp_1_rad`` ..)."""
+        out = {"tau": self.clamp_torque_Nmm}
+        if self._tservo is not None:
+            out["u_clamp"] = self._u.copy()
+        return out
 
 
 class FemTripodPlant(_SubsteppingPlant):
@@ -371,14 +560,7 @@ class FemTripodPlant(_SubsteppingPlant):
         """The :class:`~softtripod.fem.tripod.Tripod` (mesh, actuation, markers), built on first use."""
         if self._tripod is None:
             self._check()
-            c = self.config
-            self._tripod = Tripod(level=c.mesh, young_kPa=c.young_kPa, poisson=c.poisson,
-                                  mass_kg=c.mass_kg, law=c.law,
-                                  top_piece_young_kPa=c.top_piece_young_kPa,
-                                  rayleigh_mass=c.mass_damping, rayleigh_stiffness=c.damping,
-                                  formulation=c.formulation, contact=c.contact,
-                                  contact_stiffness_mN_mm=c.contact_stiffness_mN_mm,
-                                  friction=c.friction)
+            self._tripod = self.config.build_tripod()
         return self._tripod
 
     @property
@@ -440,6 +622,9 @@ class FemTripodPlant(_SubsteppingPlant):
         self._added = added
         self._pushes = [d for d in self.disturbances if isinstance(d, Push)]
         self.step_times_s = {"integrator": 0.0, "actuation": 0.0, "output": 0.0}
+        self._u_static = u0.copy()
+        self._v_fixed = np.zeros((tripod.fixed_nodes.size, 3))
+        self._a_fixed = np.zeros_like(self._v_fixed)
         self._start(u0)
         return self._P.copy()
 
@@ -454,10 +639,17 @@ class FemTripodPlant(_SubsteppingPlant):
             self._model.contact.set_angles(u_to, u_from)
         tac = _time.perf_counter()
         times["actuation"] += tac - tic
+        start = self._integ.x[self.tripod.fixed_nodes]
         try:
             self._integ.step(h, fixed, force)
         finally:
             times["integrator"] += _time.perf_counter() - tac
+        # The clamps' velocity and acceleration by backward differences of their prescribed
+        # positions (what implicit Euler uses; Newmark's trapezoidal relations make a prescribed
+        # node's velocity and acceleration alternate from step to step).
+        v_fixed = (fixed - start) / h
+        self._a_fixed = (v_fixed - self._v_fixed) / h
+        self._v_fixed = v_fixed
 
     def _output(self) -> np.ndarray:
         x = self._integ.x
@@ -480,6 +672,26 @@ class FemTripodPlant(_SubsteppingPlant):
         """True positions of the three markers, shape (3, 3), mm; their centroid is P."""
         self._require_reset()
         return self.tripod.markers(self._integ.x)
+
+    @property
+    def clamp_torque_Nmm(self) -> np.ndarray:
+        """Torque each servo delivers to its clamp now, N.mm, shape (3,), positive along +u
+        (:meth:`Tripod.clamp_torques`: the elastic, damping and inertial reactions of the clamp
+        nodes, less their weight, about the servo axis)."""
+        self._require_reset()
+        integ = self._integ
+        fixed = self.tripod.fixed_nodes
+        v, a = integ.v.copy(), integ.a.copy()
+        v[fixed], a[fixed] = self._v_fixed, self._a_fixed
+        return self.tripod.clamp_torques(self._model, integ.x, v, a)
+
+    def _elastic_clamp_torque(self) -> np.ndarray:
+        return self.tripod.clamp_torques(self._model, self._integ.x)
+
+    def _static(self, u: np.ndarray) -> None:
+        x = self.tripod.continue_pose(self._model, self._u_static, self._integ.x, u)
+        self._u_static = u.copy()
+        self._integ.reset(x, np.zeros_like(x))
 
     def snapshot(self) -> np.ndarray:
         """Copy of the node positions now, mm, shape (N, 3) (for rendering)."""

@@ -45,6 +45,7 @@ from .disturbances import AddedMass, Push
 from .fem_plant import (DEFAULT_INTERNAL_DT_S, DEFAULT_NEWTON_TOL_MM, FemPlantConfig,
                         FemTripodPlant, _SubsteppingPlant)
 from .plant import Plant
+from .servo_torque import SG90_STALL_TORQUE_NMM
 
 __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "reduced_model",
            "TrainingRun", "training_runs", "holdout_runs", "collect_snapshots",
@@ -78,6 +79,10 @@ class ReducedPlantConfig:
         Largest internal step, s (0.01).
     newton_tol_mm : float
         Newton's stopping tolerance on |dq|_2 (a bound of the largest nodal increment), mm (1e-4).
+    servo, servo_stall_torque_Nmm, servo_gear_stiffness_Nmm_rad
+        The servo between the command and the clamps, as :class:`FemPlantConfig`.
+    damping_ratio, damping_modes, marker_height_mm, marker_carrier
+        Damping by modal ratio and the markers, as :class:`FemPlantConfig`.
     model : str, optional
         Path of a reduced model (.npz) for this tripod; default: built on first use and cached.
     """
@@ -93,10 +98,21 @@ class ReducedPlantConfig:
     internal_dt_s: float = DEFAULT_INTERNAL_DT_S
     top_piece_young_kPa: float = 2.5e4
     newton_tol_mm: float = DEFAULT_NEWTON_TOL_MM
+    servo: Literal["ideal", "sg90"] = "ideal"
+    servo_stall_torque_Nmm: float = SG90_STALL_TORQUE_NMM
+    servo_gear_stiffness_Nmm_rad: float = 2000.0
+    damping_ratio: float | None = None
+    damping_modes: tuple[int, int] = (1, 6)
+    marker_height_mm: float = 5.0
+    marker_carrier: Literal["printed-ring", "silicone"] = "printed-ring"
     model: str | None = None
 
     def __post_init__(self):
         self.fem_config()  # the same checks as the full plant's
+
+    def torque_servo_config(self):
+        """The loaded servo's parameters, as :meth:`FemPlantConfig.torque_servo_config`."""
+        return self.fem_config().torque_servo_config()
 
     def fem_config(self) -> FemPlantConfig:
         """The full plant's configuration of the same tripod."""
@@ -134,10 +150,7 @@ def build_reduced_plant(table: dict, disturbances=(), path: str = "plant",
 
 
 def _tripod_of(config: FemPlantConfig) -> Tripod:
-    return Tripod(level=config.mesh, young_kPa=config.young_kPa, poisson=config.poisson,
-                  mass_kg=config.mass_kg, law=config.law,
-                  top_piece_young_kPa=config.top_piece_young_kPa,
-                  rayleigh_mass=config.mass_damping, rayleigh_stiffness=config.damping)
+    return config.build_tripod()
 
 
 # --- training inputs ----------------------------------------------------------------------------
@@ -643,6 +656,34 @@ class ReducedTripodPlant(_SubsteppingPlant):
         """Positions of the three markers, shape (3, 3), mm; their centroid is P."""
         self._require_reset()
         return self._markers.copy()
+
+    @property
+    def clamp_torque_Nmm(self) -> np.ndarray:
+        """Torque each servo delivers to its clamp now, N.mm, shape (3,), positive along +u.
+
+        The full model's clamp reactions (:meth:`Tripod.clamp_torques`) on the reconstructed
+        state: positions and velocities from the basis, accelerations from q''. One full force
+        evaluation per call (about a Newton iteration of the full model).
+        """
+        self._require_reset()
+        rom = self.reduced
+        a = np.zeros_like(rom.xbar)
+        a[rom.free_nodes] = rom.V @ self._qdd
+        return self.tripod.clamp_torques(rom._model, self.snapshot(), self.velocities(), a)
+
+    def _elastic_clamp_torque(self) -> np.ndarray:
+        return self.tripod.clamp_torques(self.reduced._model, self.snapshot())
+
+    def _static(self, u: np.ndarray) -> None:
+        rom = self.reduced
+        load = None if np.array_equal(self._gravity, rom.gravity_r) else self._gravity
+        self._q = rom.static_pose(u, load)
+        self._qd = np.zeros(rom.r)
+        self._qdd = np.zeros(rom.r)
+        self._rot = rom.element_rotations(self._q, u)
+        self._x_old = rom.local_positions(self._q, u)
+        self._u = u.copy()        # the clamps' angles, for the reconstruction
+        self._u_prev = u.copy()
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]:
