@@ -7,6 +7,7 @@ hardware that does not answer, ...), so ``except ValueError`` keeps working.
 
 __all__ = [
     "SofttripodError",
+    "EngineError",
     "ShapeError",
     "NonFiniteError",
     "ConfigError",
@@ -107,3 +108,10 @@ class PortInUseError(SofttripodError, OSError):
 
 class SimulationDiverged(SofttripodError, ArithmeticError):
     """A numerical integration produced non-finite values or failed to converge."""
+
+
+class EngineError(SofttripodError, RuntimeError):
+    """The study engine (Dask scheduler, workers or their connection) failed or lost work.
+
+    Not a failure of the runs it was running: those are "not run", and run again on a resume.
+    """

@@ -63,12 +63,18 @@ def write_study(directory, plan_writer, duration=0.5, seeds=(1, 2), broken=False
     return path
 
 
-def test_small_sweep_on_two_workers_with_a_failing_controller(tmp_path, plan_writer):
+def test_small_sweep_on_two_workers_and_a_broken_controller_refused_first(tmp_path, plan_writer):
     study = write_study(tmp_path, plan_writer, broken=True)
     out = tmp_path / "out"
+    # a typo in one controller table is found before the first run, naming the run and the key
+    with pytest.raises(ConfigError, match=r"run step_y/broken \(seed 1; .*'filter_ratio' must be > 0"):
+        sweep(study, out, workers=2, show_progress=False)
+    assert not (out / "results.parquet").exists() and not list(out.glob("parts/*"))
+    study = write_study(tmp_path, plan_writer)
     result = sweep(study, out, workers=2, show_progress=False)
     table = result.table
-    assert len(table) == 2 * 2 * 2 * 2 * 3 == result.ran and result.skipped == 0
+    assert len(table) == 2 * 2 * 2 * 2 * 2 == result.ran and result.skipped == 0
+    assert result.complete and result.not_run == 0
     for column in ("run_id", "scenario", "controller", "seed", *FACTORS, *METRICS, "success",
                    "error", "wall_s"):
         assert column in table.columns
@@ -79,10 +85,7 @@ def test_small_sweep_on_two_workers_with_a_failing_controller(tmp_path, plan_wri
     # factors the study does not vary carry the scenario's values
     assert table["latency_s"].to_numpy() == pytest.approx(1 / 240)
     assert set(table["young_scale"]) == {1.0} and set(table["added_mass_kg"]) == {0.0}
-    broken = table[table["controller"] == "broken"]
-    assert len(broken) == 16 and broken["error"].str.contains("filter_ratio").all()
-    assert not broken["success"].any() and broken["rms_error_mm"].isna().all()
-    good = table[table["controller"] != "broken"]
+    good = table
     assert good["error"].isna().all() and good["rms_error_mm"].notna().all()
     # a set-point run succeeds exactly when it settled
     assert (good["success"] == good["settling_time_s"].notna()).all()
@@ -90,7 +93,7 @@ def test_small_sweep_on_two_workers_with_a_failing_controller(tmp_path, plan_wri
     assert len(on_disk) == len(table) and not list((out / "parts").glob("*.parquet"))
     report = (out / "report.md").read_text()
     assert "Verdicts: proposed (10) against pid (PID)" in report and "| capture_rate_hz = 240 |" in report
-    assert "Failed runs" in report and (out / "figures" / "heatmaps.png").stat().st_size > 1000
+    assert (out / "figures" / "heatmaps.png").stat().st_size > 1000
     assert '<img src="figures/heatmaps.png"' in (out / "report.html").read_text()
     again = sweep(study, out, workers=2, show_progress=False)
     assert again.ran == 0 and again.skipped == len(table)

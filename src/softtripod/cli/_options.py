@@ -49,12 +49,23 @@ def add_engine_options(parser: argparse.ArgumentParser, workers_flag: str = "--w
     default_workers : int, optional
         Its default (None: the machine's cores).
     """
-    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None, type=_scheduler_address,
                         help="run on an existing Dask cluster (e.g. tcp://host:8786) instead of a "
                              "local one")
     default = "the machine's cores" if default_workers is None else str(default_workers)
     parser.add_argument(workers_flag, type=int, default=default_workers, dest="workers",
                         metavar="N", help=f"worker processes of the local cluster (default {default})")
+
+
+def _scheduler_address(text: str) -> str:
+    """argparse type of ``--scheduler``: a malformed address is a usage error (exit 2)."""
+    from ..errors import ParameterError
+    from ..experiments.engine import check_scheduler_address
+
+    try:
+        return check_scheduler_address(text)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def check_workers(args: argparse.Namespace, flag: str = "--workers") -> None:

@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     """
     import time
 
-    from tqdm import tqdm
+    from .._progress import progress_bar
 
     from .._io import check_output_file
     from ..experiments.manifest import EXPERIMENTS
@@ -82,8 +82,8 @@ def run(args: argparse.Namespace) -> int:
     runs = training_runs(tripod.geometry)
     experiments = list(EXPERIMENTS if args.experiments is None else args.experiments)
     total = sum(r.duration_s for r in runs)
-    bar = tqdm(total=round(total, 1), desc="snapshots", unit="s sim", disable=args.no_progress,
-               dynamic_ncols=True)
+    bar = progress_bar(total=round(total, 1), desc="snapshots", unit="s sim",
+                       disable=args.no_progress)
     tic = time.perf_counter()
 
     def snapshot_done(name: str, duration: float) -> None:
@@ -111,8 +111,7 @@ def run(args: argparse.Namespace) -> int:
     report_dir = out.with_name(f"{out.stem}-report")
     steps = (len(holdout_runs()) + (1 if experiments else 0) + 2 * len(experiments)
              + (0 if args.no_sweep else 1))
-    bar = tqdm(total=steps, desc="validation", unit="run", disable=args.no_progress,
-               dynamic_ncols=True)
+    bar = progress_bar(total=steps, desc="validation", unit="run", disable=args.no_progress)
     state = {"last": None}
 
     def told(what: str) -> None:

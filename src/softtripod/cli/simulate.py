@@ -10,7 +10,6 @@ and a run over the limits (:data:`~softtripod.simulation.runner.MAX_TIME_STEPS`,
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 from .. import scenarios
@@ -93,8 +92,8 @@ def run(args) -> int:
         raise ConfigError(f"--out: cannot create {str(args.out)!r} ({exc})") from exc
     progress, bar = None, None
     if args.progress:
-        from tqdm import tqdm
-        bar = tqdm(total=scenario.run.duration_s, unit="s", desc=scenario.name, file=sys.stderr,
+        from .._progress import progress_bar
+        bar = progress_bar(total=scenario.run.duration_s, unit="s", desc=scenario.name,
                    bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]")
 
         def progress(done_s: float, total_s: float) -> None:

@@ -62,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
     import contextlib
     from pathlib import Path
 
-    from tqdm import tqdm
-
+    from .._progress import progress_bar
     from ..config import load_toml
     from ..errors import ConfigError
     from ..experiments.engine import engine_for
@@ -83,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     if missing:
         raise ConfigError(f"--controllers: {args.source} has no [controllers.{missing[0]}] "
                           f"(it has {', '.join(tables)})")
-    bar = tqdm(total=None, desc="tuning", unit="run", disable=args.no_progress, dynamic_ncols=True)
+    bar = progress_bar(total=None, desc="tuning", unit="run", disable=args.no_progress)
 
     def progress(done: int, total: int) -> None:
         bar.total = total

@@ -17,18 +17,149 @@ Three ways to run:
   stop a study;
 - :meth:`Engine.submit` and :meth:`Engine.wait_any` for pipelines whose later tasks depend on
   earlier results (``softtripod reproduce``).
+
+Faults of the engine itself are kept apart from failures of the runs. Before connecting, the
+scheduler's address is checked (:func:`check_scheduler_address`) and the server asked for Dask's
+handshake within :data:`CONNECT_TIMEOUT_S` (:func:`probe_scheduler`: a port served by another
+program, e.g. an HTTP server, would otherwise hang the client). A cluster without workers is
+waited for at most :data:`NO_WORKER_TIMEOUT_S`. A lost scheduler or a cluster left without
+workers stops the work: :meth:`Engine.as_completed` then yields the unfinished items as *lost*
+(``TaskResult.lost``: not run, never a run's failure), :meth:`Engine.map` and
+:meth:`Engine.wait_any` raise :class:`~softtripod.errors.EngineError`, each with one line naming
+the address. A task whose worker died is retried by Dask on another worker (its
+``allowed-failures``); one that killed its workers every time is lost too.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import os
+import re
+import socket
+import time
 from typing import Any, Callable, Iterable, Iterator
 
-from ..errors import ConfigError, ParameterError
+from ..errors import ConfigError, EngineError, ParameterError
 
-__all__ = ["Engine", "TaskResult", "describe_failure", "engine_for", "WORKER_CONFIG"]
+__all__ = ["Engine", "TaskResult", "describe_failure", "engine_for", "WORKER_CONFIG",
+           "check_scheduler_address", "probe_scheduler", "CONNECT_TIMEOUT_S",
+           "NO_WORKER_TIMEOUT_S"]
+
+#: Seconds a scheduler has to accept the connection and send Dask's handshake.
+CONNECT_TIMEOUT_S = 10.0
+#: Seconds a cluster may have no worker (at the start or after losing them all) before the work
+#: stops; ``$SOFTTRIPOD_NO_WORKER_TIMEOUT_S`` overrides it.
+NO_WORKER_TIMEOUT_S = 60.0
+#: How often a waiting client checks the scheduler and its workers, s.
+_POLL_S = 1.0
+
+_ADDRESS = re.compile(r"^(?:(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|"
+                      r"[A-Za-z0-9_.-]+):(?P<port>[0-9]{1,5})/?$")
+
+
+def check_scheduler_address(address: str) -> str:
+    """``address`` if it is a Dask scheduler's address (``tcp://host:port``, ``tls://host:port``
+    or ``host:port``), else ParameterError saying what is expected.
+
+    Parameters
+    ----------
+    address : str
+        What the user gave (``--scheduler``).
+    """
+    if not isinstance(address, str):
+        raise ParameterError(f"a Dask scheduler address must be a string such as "
+                             f"'tcp://host:8786'; got {address!r}")
+    match = _ADDRESS.match(address.strip())
+    hint = ("a Dask scheduler address such as tcp://host:8786 (the one 'dask scheduler' prints; "
+            "not its dashboard's http:// address)")
+    if match is None:
+        raise ParameterError(f"expected {hint}; got {address!r}")
+    scheme = (match["scheme"] or "tcp").lower()
+    if scheme not in ("tcp", "tls"):
+        raise ParameterError(f"expected {hint}; got {address!r} ({scheme}:// is not a Dask "
+                             f"scheduler protocol)")
+    if not 1 <= int(match["port"]) <= 65535:
+        raise ParameterError(f"expected {hint}; got {address!r} (port out of 1-65535)")
+    return address.strip()
+
+
+def probe_scheduler(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Check within ``timeout_s`` that ``address`` accepts a connection and speaks Dask.
+
+    A Dask server sends its handshake (a msgpack map with "compression", "python" and
+    "pickle-protocol") as soon as it accepts a connection; a server of another protocol (HTTP,
+    SSH, ...) sends nothing or something else. For ``tls://`` only the connection is checked.
+
+    Parameters
+    ----------
+    address : str
+        A checked address (:func:`check_scheduler_address`).
+    timeout_s : float
+        Bound on the whole check, s.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the address and what went wrong.
+    """
+    match = _ADDRESS.match(check_scheduler_address(address))
+    host, port = match["host"].strip("[]"), int(match["port"])
+    deadline = time.monotonic() + timeout_s
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout_s)
+    except OSError as exc:
+        reason = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise ConfigError(f"cannot reach the Dask scheduler at {address}: {reason}") from exc
+    with sock:
+        if (match["scheme"] or "tcp").lower() == "tls":
+            return
+        received = b""
+        while b"pickle-protocol" not in received and len(received) < 4096:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            sock.settimeout(left)
+            try:
+                chunk = sock.recv(4096)
+            except TimeoutError:
+                break
+            except OSError as exc:
+                raise ConfigError(f"the Dask scheduler at {address} closed the connection "
+                                  f"({exc.strerror or exc})") from exc
+            if not chunk:
+                break
+            received += chunk
+    if b"pickle-protocol" not in received:
+        what = (f"it sent {received[:40]!r}" if received
+                else f"no Dask handshake within {timeout_s:g} s")
+        raise ConfigError(f"{address} does not answer as a Dask scheduler ({what}; is it the "
+                          f"address 'dask scheduler' prints?)")
+
+
+def _no_worker_timeout_s() -> float:
+    text = os.environ.get("SOFTTRIPOD_NO_WORKER_TIMEOUT_S")
+    if text is None:
+        return NO_WORKER_TIMEOUT_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0:
+        raise ConfigError(f"$SOFTTRIPOD_NO_WORKER_TIMEOUT_S must be a number of seconds > 0; "
+                          f"got {text!r}")
+    return value
+
+
+def _is_engine_fault(exc: BaseException) -> bool:
+    """Whether a task's exception comes from the engine (cancelled, lost, worker killed)."""
+    from concurrent.futures import CancelledError
+
+    from distributed import KilledWorker
+    from distributed.comm.core import CommClosedError
+
+    return isinstance(exc, (CancelledError, KilledWorker, CommClosedError, EngineError))
 
 #: Dask settings of the local cluster's workers. Every periodic callback of a worker's event loop
 #: takes the GIL from the run: the statistical profiler (every 10 ms), the loop's tick (20 ms), the
@@ -70,11 +201,16 @@ class TaskResult:
         What the function returned (None if it failed).
     error : str or None
         :func:`describe_failure` of what it raised, or None on success.
+    lost : bool
+        The engine lost the task (scheduler lost, no workers left, worker killed every time,
+        cancelled): the item was not run, and ``error`` says why.
     """
 
     index: int
     value: Any = None
     error: str | None = None
+    lost: bool = False
+    exception: BaseException | None = dataclasses.field(default=None, repr=False, compare=False)
 
 
 class Engine:
@@ -99,6 +235,16 @@ class Engine:
         self.workers = workers
         self._client = None
         self._cluster = None
+        self._quiet = None
+        #: Why the engine stopped working (None while it works).
+        self.lost: str | None = None
+
+    @property
+    def address(self) -> str:
+        """The scheduler's address (the local cluster's once started)."""
+        if self.scheduler is not None:
+            return self.scheduler
+        return getattr(self._cluster, "scheduler_address", "the local cluster")
 
     # ---- lifetime ---------------------------------------------------------------------------
     def __enter__(self) -> "Engine":
@@ -110,21 +256,38 @@ class Engine:
                 raise ParameterError(f"The 'scheduler' parameter of Engine must be an address such "
                                      f"as 'tcp://host:8786'; got {self.scheduler!r}")
             try:
-                self._client = Client(self.scheduler, timeout="20s")
-            except (OSError, TimeoutError) as exc:
-                raise ConfigError(f"cannot reach the Dask scheduler at {self.scheduler}: {exc}") from exc
+                check_scheduler_address(self.scheduler)
+            except ParameterError as exc:
+                raise ParameterError(f"The 'scheduler' parameter of Engine: {exc}") from None
+            probe_scheduler(self.scheduler)
+            self._quiet = _quiet_dask_logs()
+            self._quiet.__enter__()
+            try:
+                self._client = Client(self.scheduler, timeout=f"{CONNECT_TIMEOUT_S:g}s")
+                self._wait_for_workers()
+            except BaseException as exc:
+                self.close()
+                if isinstance(exc, (OSError, TimeoutError)):
+                    raise ConfigError(f"cannot reach the Dask scheduler at {self.scheduler}: "
+                                      f"{exc}") from exc
+                raise
             return self
         workers = (os.cpu_count() or 1) if self.workers is None else self.workers
         if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
             raise ParameterError(f"The 'workers' parameter of Engine must be an integer >= 1; "
                                  f"got {self.workers!r}")
+        self._quiet = _quiet_dask_logs()
+        self._quiet.__enter__()
         try:
             with dask.config.set(WORKER_CONFIG):   # the nannies hand it to their workers
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                              processes=True, host="127.0.0.1",
                                              dashboard_address="127.0.0.1:0",
                                              silence_logs=logging.CRITICAL)
-        except RuntimeError as exc:
+        except BaseException as exc:
+            self.close()
+            if not isinstance(exc, RuntimeError):
+                raise
             # The workers are spawned: they import the main module again, so a script that starts
             # an Engine at import time (outside ``if __name__ == "__main__":``) cannot start them.
             raise ConfigError(f"the local Dask cluster did not start ({exc}); a script that "
@@ -133,7 +296,7 @@ class Engine:
         try:
             self._client = Client(self._cluster)
         except BaseException:
-            self._cluster.close()
+            self.close()
             raise
         return self
 
@@ -142,14 +305,19 @@ class Engine:
 
     def close(self) -> None:
         """Disconnect, and stop the local cluster if this engine started one."""
-        client, cluster = self._client, self._cluster
-        self._client = self._cluster = None
+        client, cluster, quiet = self._client, self._cluster, self._quiet
+        self._client = self._cluster = self._quiet = None
         try:
             if client is not None:
-                client.close()
+                with contextlib.suppress(Exception):   # a lost scheduler cannot be told goodbye
+                    client.close(timeout=5)
         finally:
-            if cluster is not None:
-                cluster.close()
+            try:
+                if cluster is not None:
+                    cluster.close()
+            finally:
+                if quiet is not None:
+                    quiet.__exit__(None, None, None)
 
     @property
     def client(self):
@@ -162,6 +330,59 @@ class Engine:
     def n_workers(self) -> int:
         """Workers currently connected to the scheduler."""
         return len(self.client.scheduler_info(n_workers=-1)["workers"])
+
+    def _health(self) -> str | None:
+        """Why the cluster cannot run anything now (None: it can)."""
+        client = self._client
+        if client is None or client.status in ("closing", "closed", "connecting"):
+            return f"lost the connection to the Dask scheduler at {self.address}"
+        try:
+            n = self.n_workers
+        except Exception as exc:  # noqa: BLE001 - any failure to ask is a lost scheduler
+            return f"lost the connection to the Dask scheduler at {self.address} ({exc})"
+        return None if n > 0 else f"the Dask cluster at {self.address} has no workers"
+
+    def _wait_for_workers(self) -> None:
+        """Wait up to the no-worker timeout for a first worker (EngineError otherwise)."""
+        timeout = _no_worker_timeout_s()
+        deadline = time.monotonic() + timeout
+        while True:
+            problem = self._health()
+            if problem is None:
+                return
+            if time.monotonic() >= deadline:
+                raise EngineError(f"{problem} (waited {timeout:g} s)")
+            time.sleep(min(_POLL_S, max(0.0, deadline - time.monotonic())))
+
+    def _wait(self, futures, return_when: str):
+        """``distributed.wait`` that gives up (EngineError, and sets :attr:`lost`) when the
+        scheduler is lost or the cluster has had no worker for the no-worker timeout."""
+        from distributed import wait
+
+        timeout = _no_worker_timeout_s()
+        unhealthy_since = None
+        while True:
+            try:
+                done, pending = wait(futures, timeout=_POLL_S, return_when=return_when)
+                if done:
+                    return done, pending
+            except TimeoutError:
+                pass
+            except Exception as exc:  # noqa: BLE001 - cancelled futures, a closed comm
+                if not _is_engine_fault(exc) and not isinstance(exc, OSError):
+                    raise
+                self.lost = f"lost the connection to the Dask scheduler at {self.address}"
+                raise EngineError(self.lost) from None
+            problem = self._health()
+            if problem is None:
+                unhealthy_since = None
+                continue
+            now = time.monotonic()
+            unhealthy_since = now if unhealthy_since is None else unhealthy_since
+            if problem.startswith("lost") or now - unhealthy_since >= timeout:
+                self.lost = problem if problem.startswith("lost") else (
+                    f"{problem} (none for {timeout:g} s)")
+                raise EngineError(self.lost)
 
     # ---- running ----------------------------------------------------------------------------
     def submit(self, fn: Callable, *args):
@@ -184,9 +405,7 @@ class Engine:
         futures : iterable of futures
             From :meth:`submit`.
         """
-        from distributed import wait
-
-        done, pending = wait(list(futures), return_when="FIRST_COMPLETED")
+        done, pending = self._wait(list(futures), "FIRST_COMPLETED")
         return list(done), list(pending)
 
     def cancel(self, futures) -> None:
@@ -198,8 +417,9 @@ class Engine:
             From :meth:`submit`.
         """
         futures = list(futures)
-        if futures and self._client is not None:
-            self._client.cancel(futures)
+        if futures and self._client is not None and self.lost is None:
+            with contextlib.suppress(Exception):   # nothing to cancel on a lost scheduler
+                self._client.cancel(futures)
 
     def map(self, fn: Callable, items: Iterable) -> list:
         """``list(map(fn, items))`` on the workers: results in input order.
@@ -215,19 +435,26 @@ class Engine:
         ------
         Exception
             The first exception raised by ``fn``, unchanged (the other tasks are cancelled).
+        EngineError
+            The engine lost the work (scheduler lost, no workers left).
         """
-        futures = [self.submit(fn, item) for item in items]
-        try:
-            return self.client.gather(futures)
-        finally:
-            self.cancel(futures)
+        items = list(items)
+        out: list = [None] * len(items)
+        for result in self.as_completed(fn, items):
+            if result.lost:
+                raise EngineError(result.error)
+            if result.exception is not None:
+                raise result.exception
+            out[result.index] = result.value
+        return out
 
     def as_completed(self, fn: Callable, items: Iterable) -> Iterator[TaskResult]:
         """``fn`` on every item; yields a :class:`TaskResult` per item in the order they finish.
 
-        A task that raises (or whose worker died) gives a result with ``error`` set; the others
-        go on. Closing the iterator early (``break``, an exception, Ctrl-C) cancels the tasks not
-        yet finished.
+        A task that raises gives a result with ``error`` set; the others go on. When the engine
+        loses the work (see the module notes), every item not yet finished is yielded with
+        ``lost`` set, and the iteration ends. Closing the iterator early (``break``, an
+        exception, Ctrl-C) cancels the tasks not yet finished.
 
         Parameters
         ----------
@@ -236,20 +463,43 @@ class Engine:
         items : iterable
             Its picklable arguments.
         """
-        from distributed import as_completed
-
         futures = [self.submit(fn, item) for item in items]
         index = {future.key: i for i, future in enumerate(futures)}
+        pending = set(futures)
         try:
-            for future in as_completed(futures):
-                i = index[future.key]
+            while pending:
                 try:
-                    yield TaskResult(i, value=future.result())
-                except Exception as exc:  # noqa: BLE001 - recorded, the study goes on
-                    yield TaskResult(i, error=describe_failure(exc))
-                future.release()
+                    done, pending = self._wait(pending, "FIRST_COMPLETED")
+                except EngineError as exc:
+                    for future in sorted(pending, key=lambda f: index[f.key]):
+                        yield TaskResult(index[future.key], error=f"not run: {exc}", lost=True)
+                    return
+                for future in sorted(done, key=lambda f: index[f.key]):
+                    i = index[future.key]
+                    try:
+                        yield TaskResult(i, value=future.result())
+                    except Exception as exc:  # noqa: BLE001 - recorded, the study goes on
+                        if _is_engine_fault(exc):
+                            yield TaskResult(i, error=f"not run: the engine lost it "
+                                                      f"({describe_failure(exc)})", lost=True)
+                        else:
+                            yield TaskResult(i, error=describe_failure(exc), exception=exc)
+                    future.release()
         finally:
-            self.cancel(futures)
+            self.cancel(pending)
+
+
+@contextlib.contextmanager
+def _quiet_dask_logs():
+    """Keep Dask's own log lines (reconnection attempts, lost-connection errors) off stderr: the
+    engine reports a lost scheduler itself, in one line."""
+    logger = logging.getLogger("distributed")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def engine_for(workers: int, scheduler: str | None = None) -> "Engine | None":

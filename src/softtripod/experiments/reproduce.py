@@ -554,8 +554,7 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     -------
     Reproduction
     """
-    from tqdm import tqdm
-
+    from .._progress import progress_bar
     from .paper_report import write_paper_report
 
     tic = time.perf_counter()
@@ -577,8 +576,8 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     plan = [(exp, ctrl, seed) for exp in chosen for ctrl in manifest.controllers_for(exp, quick)
             for seed in seeds]
     names = [c for c in manifest.controllers if any(c == ctrl for _, ctrl, _ in plan)]
-    bar = tqdm(total=2 + len(plan), desc="identification", unit="run",
-               disable=not show_progress, dynamic_ncols=True)
+    bar = progress_bar(total=2 + len(plan), desc="identification", unit="run",
+                       disable=not show_progress)
     ident = run_identification(manifest, out_dir, quick)
     bar.update(1)
     model_path = _controller_model(manifest, ident, out_dir)

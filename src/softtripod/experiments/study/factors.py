@@ -67,6 +67,9 @@ class Factor:
         Writes the value into a scenario table in place; ``models`` maps model names to sources.
     lower : float or None
         Smallest allowed value (None for the model name).
+    upper : float or None
+        Largest allowed value: the edge of what is physical for the kit (a 1e300 mm noise or a
+        1e9 kg mass is a typo, not a study).
     """
 
     name: str
@@ -75,6 +78,7 @@ class Factor:
     nominal: Callable[[dict], Any]
     apply: Callable[[dict, Any, dict], None]
     lower: float | None = 0.0
+    upper: float | None = None
 
 
 def _kind(table: dict) -> str:
@@ -155,26 +159,29 @@ FACTORS: dict[str, Factor] = {f.name: f for f in (
     Factor("young_scale", "-", "Young's modulus of the silicone, as a ratio to the nominal",
            lambda t: 1.0, _plant_scaler("young_scale",
                                         ("stiffness_scale", "input_scale", "damping_scale"),
-                                        "young_kPa"), lower=0.0),
+                                        "young_kPa"), lower=0.0, upper=100.0),
     Factor("damping_scale", "-", "damping, as a ratio to the nominal",
-           lambda t: 1.0, _plant_scaler("damping_scale", ("damping_scale",), "damping")),
+           lambda t: 1.0, _plant_scaler("damping_scale", ("damping_scale",), "damping"),
+           upper=1000.0),
     Factor("added_mass_kg", "kg", "mass glued on leg 1 from the start",
-           lambda t: 0.0, _add_mass),
+           lambda t: 0.0, _add_mass, upper=1.0),
     Factor("servo_lag_s", "s", "time constant of the servos' position loop",
            _getter("servo", "time_constant_s", _SERVO.time_constant_s),
-           _setter("servo", "time_constant_s")),
+           _setter("servo", "time_constant_s"), upper=1.0),
     Factor("servo_dead_band_rad", "rad", "dead band of the servos",
            _getter("servo", "dead_band_rad", _SERVO.dead_band_rad),
-           _setter("servo", "dead_band_rad")),
+           _setter("servo", "dead_band_rad"), upper=0.5),
     Factor("capture_rate_hz", "Hz", "motion-capture frame rate",
-           _getter("sensor", "rate_hz", _SENSOR.rate_hz), _set_rate),
+           _getter("sensor", "rate_hz", _SENSOR.rate_hz), _set_rate, lower=1.0, upper=10_000.0),
     Factor("latency_s", "s", "motion-capture latency",
-           _getter("sensor", "latency_s", _SENSOR.latency_s), _setter("sensor", "latency_s")),
+           _getter("sensor", "latency_s", _SENSOR.latency_s), _setter("sensor", "latency_s"),
+           upper=1.0),
     Factor("noise_mm", "mm", "marker noise (standard deviation per coordinate)",
-           _getter("sensor", "noise_mm", _SENSOR.noise_mm), _setter("sensor", "noise_mm")),
+           _getter("sensor", "noise_mm", _SENSOR.noise_mm), _setter("sensor", "noise_mm"),
+           upper=10.0),
     Factor("drop_probability", "-", "probability that a motion-capture frame is lost",
            _getter("sensor", "drop_probability", _SENSOR.drop_probability),
-           _setter("sensor", "drop_probability")),
+           _setter("sensor", "drop_probability"), upper=0.99),
     Factor(MODEL_FACTOR, "name", "the nominal model the controller uses",
            lambda t: SCENARIO_MODEL, _set_model, lower=None),
 )}

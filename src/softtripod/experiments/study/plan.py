@@ -8,7 +8,9 @@ is stratified over its levels. Every design point runs with every scenario, ever
 every seed, so that controllers are compared on the same plants, sensors and noise draws.
 
 Each run is identified by a hash of everything it depends on (its factors, seed, scenario and
-controller tables): the results of a study that is run again are found by that id and skipped.
+controller tables, and the content of every file its table names: a model TOML, a reduced model):
+the results of a study that is run again are found by that id and skipped, and a file that
+changed gives new runs.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from ..reproduce import _merge
 from .factors import FACTORS, MODEL_FACTOR, SCENARIO_MODEL, apply_factors, nominal_factors
 
 __all__ = ["Sampling", "QuickOverrides", "Study", "StudyRun", "load_study", "plan_runs",
-           "design_points", "controller_tables", "run_id", "FEM_CONDENSED"]
+           "design_points", "controller_tables", "run_id", "count_runs", "file_digests",
+           "FEM_CONDENSED"]
 
 #: The ``[models]`` value computed by the sweep: the FEM tripod condensed at the run's u0.
 FEM_CONDENSED = "fem-condensed"
@@ -60,8 +63,15 @@ class Sampling:
             raise ParameterError("method = \"lhs\" needs 'points' >= 1")
         if self.method == "grid" and self.points is not None:
             raise ParameterError("'points' applies only to method = \"lhs\"")
-        if not self.seeds or any(s < 0 for s in self.seeds) or len(set(self.seeds)) != len(self.seeds):
+        if not self.seeds or any(isinstance(s, bool) or not isinstance(s, int) or s < 0
+                                 for s in self.seeds) or len(set(self.seeds)) != len(self.seeds):
             raise ParameterError(f"'seeds' must be distinct integers >= 0; got {self.seeds!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError(f"'seed' (of the design) must be an integer >= 0; got "
+                                 f"{self.seed!r}")
+        if self.points is not None and (isinstance(self.points, bool)
+                                        or not isinstance(self.points, int)):
+            raise ParameterError(f"'points' must be an integer; got {self.points!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,16 +210,24 @@ def _as_list(levels) -> list:
 def _levels_of(key: str, levels, method: str):
     """A list of levels, or a (min, max) range for lhs; ConfigError naming the key otherwise."""
     path = f"factors.{key}"
-    lower = FACTORS[key].lower
+    factor = FACTORS[key]
+    lower, upper = factor.lower, factor.upper
+    span = f"in [{lower:g}, {upper:g}] {factor.unit}" if lower is not None else ""
     if isinstance(levels, dict):
         if set(levels) != {"min", "max"}:
             raise ConfigError(f"'{path}' must be a list of levels or {{ min, max }}; got {levels!r}")
         if method != "lhs":
             raise ConfigError(f"'{path}': a range {{ min, max }} needs sampling.method = \"lhs\" "
                               f"(a grid needs a list of levels)")
+        if lower is None:
+            raise ConfigError(f"'{path}' must list model names (a range applies to numbers); "
+                              f"got {levels!r}")
+        if not all(_is_number(levels[k]) for k in ("min", "max")):
+            raise ConfigError(f"'{path}': min and max must be numbers; got {levels!r}")
         lo, hi = (float(levels["min"]), float(levels["max"]))
-        if lower is None or not (math.isfinite(lo) and math.isfinite(hi) and lower <= lo < hi):
-            raise ConfigError(f"'{path}' must have {lower} <= min < max; got {levels!r}")
+        if not (lower <= lo < hi <= upper):
+            raise ConfigError(f"'{path}' must have {lower:g} <= min < max <= {upper:g} "
+                              f"({factor.unit}); got {levels!r}")
         return (lo, hi)
     if not isinstance(levels, list) or not levels:
         raise ConfigError(f"'{path}' must be a non-empty list of levels or {{ min, max }}; "
@@ -218,10 +236,15 @@ def _levels_of(key: str, levels, method: str):
         if not all(isinstance(v, str) for v in levels):
             raise ConfigError(f"'{path}' must list model names; got {levels!r}")
         return list(levels)
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-               and v >= lower for v in levels):
-        raise ConfigError(f"'{path}' must list numbers >= {lower}; got {levels!r}")
+    bad = next((v for v in levels if not (_is_number(v) and lower <= v <= upper)), None)
+    if bad is not None:
+        raise ConfigError(f"'{path}' must list numbers {span} (a physical range: see "
+                          f"docs/experiments.md); got {bad!r}")
     return [float(v) for v in levels]
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def load_study(path: str | Path) -> Study:
@@ -338,6 +361,64 @@ def run_id(payload: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def count_runs(study: Study) -> int:
+    """How many runs :func:`plan_runs` would give (computed without planning them).
+
+    Parameters
+    ----------
+    study : Study
+        The study.
+    """
+    if study.sampling.method == "lhs":
+        points = study.sampling.points
+    else:
+        points = math.prod(len(_levels_of(n, v, "grid")) for n, v in study.factors.items())
+    return (points * len(study.scenarios) * len(study.controller_names())
+            * len(study.sampling.seeds))
+
+
+def file_digests(data, base_dir: Path, _cache: dict | None = None) -> dict[str, str]:
+    """Path -> SHA-256 (16 hex digits) of every existing file a scenario table names.
+
+    Every string value of the (nested) table that names an existing file, relative to
+    ``base_dir`` or absolute, counts: model TOMLs, reduced models, tuned files. A run's id
+    includes them, so that a changed file gives new runs (and its old results are not reused).
+
+    Parameters
+    ----------
+    data : dict
+        A scenario table.
+    base_dir : Path
+        Directory relative paths start from.
+    """
+    cache = {} if _cache is None else _cache
+    out = {}
+
+    def visit(value):
+        if isinstance(value, dict):
+            for v in value.values():
+                visit(v)
+        elif isinstance(value, list):
+            for v in value:
+                visit(v)
+        elif isinstance(value, str) and value and len(value) < 4096 and ("." in value
+                                                                          or "/" in value):
+            path = Path(value)
+            path = path if path.is_absolute() else Path(base_dir) / path
+            key = str(path)
+            if key not in cache:
+                try:
+                    cache[key] = (hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+                                  if path.is_file() else None)
+                except OSError:
+                    cache[key] = None
+            if cache[key] is not None:
+                out[value] = cache[key]
+
+    visit(data)
+    return out
+
+
 def plan_runs(study: Study, models: dict[str, str]) -> list[StudyRun]:
     """Every run of the study, in a fixed order (scenario, design point, seed, controller).
 
@@ -350,6 +431,7 @@ def plan_runs(study: Study, models: dict[str, str]) -> list[StudyRun]:
     """
     controllers = controller_tables(study)
     points = design_points(study)
+    digests: dict = {}
     runs = []
     for scenario_file in study.scenarios:
         path = study.path(scenario_file)
@@ -373,6 +455,7 @@ def plan_runs(study: Study, models: dict[str, str]) -> list[StudyRun]:
                         data.pop("differentiator", None)
                     data["name"] = f"{name}/{ctrl}"
                     rid = run_id({"scenario": name, "controller": ctrl, "seed": int(seed),
-                                  "factors": factors, "data": data})
+                                  "factors": factors, "data": data,
+                                  "files": file_digests(data, path.parent, digests)})
                     runs.append(StudyRun(rid, name, ctrl, int(seed), factors, data, str(path.parent)))
     return runs

@@ -6,6 +6,10 @@ killed at any moment keeps every run that had finished. :meth:`ResultStore.compa
 parts into ``DIR/results.parquet`` (again through a temporary file) when the study ends. Reading
 takes ``results.parquet`` and every part, keeping the last row of a run id; a run id met again
 is thereby never counted twice, even if a kill fell between the merge and the removal of its parts.
+
+Nothing is merged unchecked: a file whose columns or types are not the results table's (another
+program's Parquet, an older format) is refused with its name, and so is a run id that two files
+give different rows (a part copied in from another study directory).
 """
 
 from __future__ import annotations
@@ -95,12 +99,25 @@ class ResultStore:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        tables = []
+        tables, origin = [], []
         for path in self._files():
             try:
-                tables.append(pq.read_table(path, schema=_schema()))
+                schema = pq.read_schema(path)
             except (OSError, ValueError, pa.ArrowException) as exc:
                 raise DataFileError(f"{path}: not a readable results file ({exc})") from exc
+            if not schema.remove_metadata().equals(_schema()):
+                theirs = {f.name: str(f.type) for f in schema}
+                ours = {f.name: str(f.type) for f in _schema()}
+                diff = sorted(set(theirs.items()) ^ set(ours.items()))
+                raise DataFileError(f"{path}: not a results file of this version (its columns "
+                                    f"differ: {', '.join(f'{n} {t}' for n, t in diff[:4])}); "
+                                    f"move it out of {self.out_dir}")
+            try:
+                table = pq.read_table(path, schema=_schema())
+            except (OSError, ValueError, pa.ArrowException) as exc:
+                raise DataFileError(f"{path}: not a readable results file ({exc})") from exc
+            tables.append(table)
+            origin += [path] * table.num_rows
         if not tables:
             return _schema().empty_table()
         table = pa.concat_tables(tables)
@@ -108,6 +125,12 @@ class ResultStore:
         last = {rid: i for i, rid in enumerate(ids)}
         if len(last) == len(ids):
             return table
+        rows = table.to_pylist()
+        for i, rid in enumerate(ids):
+            j = last[rid]
+            if i != j and rows[i] != rows[j]:
+                raise DataFileError(f"{origin[j]}: run {rid} has another row in {origin[i]}; "
+                                    f"the results of two studies are mixed in {self.out_dir}")
         return table.take(sorted(last.values()))
 
     def to_pandas(self):

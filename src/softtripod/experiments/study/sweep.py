@@ -3,20 +3,29 @@
 Re-running the same command on the same ``--out`` skips the runs whose id already has a row
 (:mod:`.store`), so a killed study resumes where it stopped; only the runs that were in flight
 are run again.
+
+Everything is checked before the first run (:mod:`.checks`): the study file, every run's
+scenario, controller and files, the runs' and the study's resources, the output directory
+(``study.json`` names the study it holds: another study's directory is refused) and the results
+already stored (:class:`.store.ResultStore`; a row must match the plan's run of its id). A row is
+a run's result, success or failure of the run itself; a run the engine lost (scheduler lost, no
+workers left) gets no row: it is counted as "not run" and runs on the next resume.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
 from pathlib import Path
 
 from ..._io import atomic_write
-from ...errors import ConfigError, SofttripodError
+from ...errors import ConfigError, DataFileError, OutputError, SofttripodError
+from .checks import check_local_workers, check_runs, check_study_size
 from .factors import MODEL_FACTOR
-from .plan import FEM_CONDENSED, Study, load_study, plan_runs
-from .runs import execute_study_run, failed_row
+from .plan import FEM_CONDENSED, Study, count_runs, load_study, plan_runs
+from .runs import execute_study_run
 from .store import ResultStore
 
 __all__ = ["SweepResult", "resolve_models", "sweep"]
@@ -38,6 +47,10 @@ class SweepResult:
         Runs executed now, and runs found finished from an earlier session.
     wall_s : float
         Wall-clock time of this session, s.
+    not_run : int
+        Runs of the plan without a result (the engine lost them); 0 when the study is complete.
+    engine_failure : str or None
+        Why the engine stopped, if it did.
     """
 
     out_dir: Path
@@ -46,6 +59,13 @@ class SweepResult:
     ran: int
     skipped: int
     wall_s: float
+    not_run: int = 0
+    engine_failure: str | None = None
+
+    @property
+    def complete(self) -> bool:
+        """Whether every run of the plan has a result."""
+        return self.not_run == 0
 
 
 def _condensed_model(study: Study, out_dir: Path) -> Path:
@@ -96,15 +116,97 @@ def resolve_models(study: Study, out_dir: Path) -> dict[str, str]:
         elif source in ("paper", "synthetic"):
             out[name] = source
         else:
+            from ...model import NominalModel
+
             path = study.path(source)
             if not path.exists():
                 raise ConfigError(f"'models.{name}': no model file {str(path)!r}")
+            try:
+                NominalModel.load(path)
+            except (SofttripodError, ValueError, OSError) as exc:
+                raise ConfigError(f"'models.{name}': {exc}") from exc
             out[name] = str(path)
     return out
 
 
+#: Errors of rows that older versions stored for runs the engine lost (they are no result).
+_ENGINE_ERRORS = ("CancelledError", "FutureCancelledError", "FuturesCancelledError",
+                  "KilledWorker", "CommClosedError")
+
+
+def _study_identity(study: Study, study_path) -> dict:
+    return {"study": str(Path(study_path).resolve()), "name": study.name}
+
+
+def check_out_dir(out_dir: Path, study: Study, study_path, force: bool = False) -> None:
+    """Refuse an output directory that holds another study (its ``study.json``), or results
+    without one; ``force`` takes it over.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The output directory.
+    study : Study
+        The study to run.
+    study_path : str or Path
+        Its file.
+    force : bool
+        Use the directory anyway.
+
+    Raises
+    ------
+    OutputError
+    """
+    if force or not out_dir.exists():
+        return
+    stamp = out_dir / "study.json"
+    has_results = (out_dir / "results.parquet").exists() or any(out_dir.glob("parts/*.parquet"))
+    if not stamp.exists():
+        if has_results:
+            raise OutputError(f"--out {out_dir}: holds results but no study.json (not a "
+                              f"softtripod sweep directory?); use another --out, or --force")
+        if (out_dir / "report.md").exists():
+            raise OutputError(f"--out {out_dir}: holds a report of another command; use "
+                              f"another --out, or --force")
+        return
+    try:
+        held = json.loads(stamp.read_text(encoding="utf-8"))
+        held = {"study": held["study"], "name": held["name"]}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise OutputError(f"--out {out_dir}: unreadable study.json ({exc}); use another --out, "
+                          f"or --force") from exc
+    mine = _study_identity(study, study_path)
+    if held != mine:
+        raise OutputError(f"--out {out_dir}: holds the study {held['name']!r} of "
+                          f"{held['study']}, not {mine['name']!r} of {mine['study']}; use "
+                          f"another --out, or --force to mix them")
+
+
+def _stored_results(store: ResultStore, runs) -> set[str]:
+    """Run ids of the plan that have a result; refuses a stored row that contradicts the plan."""
+    table = store.read()
+    if table.num_rows == 0:
+        return set()
+    planned = {run.run_id: run for run in runs}
+    done = set()
+    for row in table.select(["run_id", "scenario", "controller", "seed", "error"]).to_pylist():
+        run = planned.get(row["run_id"])
+        if run is None:
+            continue
+        if (row["scenario"], row["controller"], row["seed"]) != (run.scenario, run.controller,
+                                                                 run.seed):
+            raise DataFileError(f"{store.out_dir}: the stored row of run {run.run_id} is "
+                                f"{row['scenario']}/{row['controller']} seed {row['seed']}, "
+                                f"but the plan's is {run.scenario}/{run.controller} seed "
+                                f"{run.seed}")
+        if (row["error"] or "").split(":", 1)[0] in _ENGINE_ERRORS:
+            continue    # lost by the engine of an older version: not a result
+        done.add(row["run_id"])
+    return done
+
+
 def sweep(study_path, out_dir, scheduler: str | None = None, workers: int | None = None,
-          quick: bool = False, show_progress: bool = True) -> SweepResult:
+          quick: bool = False, show_progress: bool = True, force: bool = False) -> SweepResult:
     """Run a study (resuming an earlier session in ``out_dir``) and write its table and report.
 
     Parameters
@@ -121,39 +223,61 @@ def sweep(study_path, out_dir, scheduler: str | None = None, workers: int | None
         Apply the study's ``[quick]`` overrides.
     show_progress : bool
         Show a tqdm progress bar (on stderr).
+    force : bool
+        Lift the size and resource limits (:mod:`.checks`) and accept an ``out_dir`` that holds
+        another study.
 
     Returns
     -------
     SweepResult
+        ``not_run`` > 0 when the engine lost runs (they run on the next resume).
     """
-    from tqdm import tqdm
-
-    from ..engine import Engine
+    from ..._progress import progress_bar
+    from ..engine import Engine, check_scheduler_address
     from .report import write_study_report
 
     tic = time.perf_counter()
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
+    else:
+        check_local_workers(workers, force)
     study = load_study(study_path)
     if quick:
         study = study.with_quick()
+    check_study_size(count_runs(study), force)
     out_dir = Path(out_dir).resolve()
+    check_out_dir(out_dir, study, study_path, force)
+    store = ResultStore(out_dir)
+    store.read()                  # a foreign or mixed file is refused before any work
     out_dir.mkdir(parents=True, exist_ok=True)
     models = resolve_models(study, out_dir)
     runs = list({run.run_id: run for run in plan_runs(study, models)}.values())
-    store = ResultStore(out_dir)
-    done = store.finished_ids()
+    in_flight = workers if workers is not None else (1 if scheduler else (os.cpu_count() or 1))
+    check_runs(runs, in_flight if scheduler is None else 1, force)
+    done = _stored_results(store, runs)
     todo = [run for run in runs if run.run_id not in done]
     with atomic_write(out_dir / "study.json") as fh:
-        json.dump({"study": str(Path(study_path).resolve()), "name": study.name, "quick": quick,
-                   "runs": len(runs), "models": models}, fh, indent=2)
-    bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc=study.name, unit="run",
-               disable=not show_progress, dynamic_ncols=True)
+        json.dump({**_study_identity(study, study_path), "quick": quick, "runs": len(runs),
+                   "models": models}, fh, indent=2)
+    bar = progress_bar(total=len(runs), initial=len(runs) - len(todo), desc=study.name,
+                       unit="run", disable=not show_progress)
+    not_run, engine_failure = 0, None
     try:
         if todo:
             with Engine(scheduler, workers) as engine:
                 for result in engine.as_completed(execute_study_run, todo):
                     run = todo[result.index]
-                    row = result.value if result.error is None else failed_row(run, result.error)
-                    store.append([row])
+                    if result.lost:
+                        not_run += 1
+                        engine_failure = engine_failure or result.error.removeprefix("not run: ")
+                        continue
+                    if result.error is not None:
+                        # execute_study_run records a run's own failure in its row: an
+                        # exception here is the engine's (e.g. the result could not come back)
+                        not_run += 1
+                        engine_failure = engine_failure or result.error
+                        continue
+                    store.append([result.value])
                     bar.set_postfix_str(f"{run.scenario}/{run.controller}")
                     bar.update(1)
     finally:
@@ -163,5 +287,5 @@ def sweep(study_path, out_dir, scheduler: str | None = None, workers: int | None
     table = store.to_pandas()
     table = table[table["run_id"].isin(wanted)].reset_index(drop=True)
     write_study_report(study, table, out_dir)
-    return SweepResult(out_dir, study, table, len(todo), len(runs) - len(todo),
-                       time.perf_counter() - tic)
+    return SweepResult(out_dir, study, table, len(todo) - not_run, len(runs) - len(todo),
+                       time.perf_counter() - tic, len(runs) - len(table), engine_failure)
