@@ -38,17 +38,62 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                              "(default: the shipped paper/reproduce.toml)")
     parser.add_argument("--controllers", nargs="+", metavar="NAME",
                         help="tune only these variants (default: every table of --from)")
-    parser.add_argument("--budget", type=int, default=8, help="trials per controller (default 8)")
+    parser.add_argument("--budget", type=_count, default=8,
+                        help=f"trials per controller (default 8, at most {MAX_BUDGET})")
     parser.add_argument("--seeds", type=int, nargs="+", default=[11, 12],
                         help="noise seeds of each trial's runs (default 11 12)")
     parser.add_argument("--sampler-seed", type=int, default=0, help="seed of the TPE sampler (default 0)")
     parser.add_argument("--batch", type=int, default=4,
                         help="trials asked per controller and round (default 4; part of what "
                              "makes a tuning reproducible)")
+    parser.add_argument("--force", action="store_true",
+                        help="run past the limits (--budget above the maximum, a run over 1e7 "
+                             "time steps or 2 GiB, 1e10 time steps in all)")
     add_engine_options(parser, "--jobs", default_workers=2)
     add_progress_option(parser)
     parser.set_defaults(func=run)
     return parser
+
+
+#: Most trials per controller without --force: TPE's time per trial grows with the trials it
+#: has seen, and 1000 trials x 2 seeds is hours of runs on a 2-core machine.
+MAX_BUDGET = 1000
+
+
+def _count(text: str) -> int:
+    """argparse type of --budget: an integer, also written as 1e3."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer; got {text!r}") from None
+    if not value.is_integer():
+        raise argparse.ArgumentTypeError(f"must be an integer; got {text!r}")
+    return int(value)
+
+
+def _check_limits(args, scenario: dict, base_dir, n_controllers: int) -> None:
+    """Refuse a budget over MAX_BUDGET or a tuning over the run limits (unless --force)."""
+    from ..errors import ResourceLimitError, SofttripodError
+    from ..experiments.scenario import Scenario, estimate_scenario
+    from ..experiments.study.checks import MAX_STUDY_TIME_STEPS, check_local_workers
+
+    if args.force:
+        return
+    if args.scheduler is None:
+        check_local_workers(args.workers, flag="--jobs")
+    if args.budget > MAX_BUDGET:
+        raise ResourceLimitError(f"--budget {args.budget}: at most {MAX_BUDGET} trials per "
+                                 f"controller; --force runs it anyway")
+    try:
+        estimate = estimate_scenario(Scenario.from_dict(scenario, base_dir=base_dir))
+        estimate.check(hint="; --force runs it anyway")
+    except SofttripodError as exc:
+        raise type(exc)(f"{args.scenario}: {exc}") from exc
+    runs = (args.budget + 1) * len(args.seeds) * n_controllers
+    if runs * estimate.time_steps > MAX_STUDY_TIME_STEPS:
+        raise ResourceLimitError(f"--budget {args.budget}: {runs:,} runs of "
+                                 f"{estimate.time_steps:.3g} time steps (limit "
+                                 f"{MAX_STUDY_TIME_STEPS:.3g} in all); --force runs it anyway")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,7 +115,10 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments.tuning import tune_controllers
     from ..tuned import save_tuned
 
+    from .._io import check_output_file
+
     check_workers(args, "--jobs")
+    check_output_file(args.out)   # before the tuning, not after it
     scenario_path = Path(args.scenario)
     scenario = load_toml(scenario_path)
     scenario.setdefault("name", scenario_path.stem)
@@ -82,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
     if missing:
         raise ConfigError(f"--controllers: {args.source} has no [controllers.{missing[0]}] "
                           f"(it has {', '.join(tables)})")
+    _check_limits(args, scenario, scenario_path.resolve().parent, len(names))
     bar = progress_bar(total=None, desc="tuning", unit="run", disable=args.no_progress)
 
     def progress(done: int, total: int) -> None:

@@ -279,6 +279,18 @@ class Engine:
         self._quiet = _quiet_dask_logs()
         self._quiet.__enter__()
         try:
+            with _interrupts_for_this_process_only():
+                self._start_local(workers)
+        except BaseException:
+            self.close()      # a Ctrl-C delivered when the signal is unblocked, too
+            raise
+        return self
+
+    def _start_local(self, workers: int) -> None:
+        import dask
+        from distributed import Client, LocalCluster
+
+        try:
             with dask.config.set(WORKER_CONFIG):   # the nannies hand it to their workers
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                              processes=True, host="127.0.0.1",
@@ -298,7 +310,6 @@ class Engine:
         except BaseException:
             self.close()
             raise
-        return self
 
     def __exit__(self, *exc_info) -> None:
         self.close()
@@ -490,16 +501,47 @@ class Engine:
 
 
 @contextlib.contextmanager
-def _quiet_dask_logs():
-    """Keep Dask's own log lines (reconnection attempts, lost-connection errors) off stderr: the
-    engine reports a lost scheduler itself, in one line."""
-    logger = logging.getLogger("distributed")
-    level = logger.level
-    logger.setLevel(logging.CRITICAL + 1)
+def _interrupts_for_this_process_only():
+    """Ignore SIGINT while the local cluster spawns its worker processes.
+
+    Ctrl-C in a terminal signals the whole process group: worker processes still importing
+    printed KeyboardInterrupt tracebacks, and the half-started cluster was closed by an atexit
+    hook with another. A signal ignored when a process is spawned stays ignored in it (Python
+    keeps an inherited SIG_IGN), so the workers never see the terminal's Ctrl-C; this process
+    gets its handler back once the cluster is up (a Ctrl-C during those seconds of start-up is
+    lost: press it again), and then closes the cluster itself (130, one line). A signal mask
+    would not do: Dask's event-loop thread, which spawns the workers, unblocks it.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        logger.setLevel(level)
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
+def _quiet_dask_logs():
+    """Keep Dask's own log lines (reconnection attempts, lost-connection errors) off stderr: the
+    engine reports a lost scheduler itself, in one line."""
+    import distributed  # noqa: F401 - configures its loggers first, so that this overrides them
+
+    names = ["distributed"] + [name for name in logging.root.manager.loggerDict
+                               if name.startswith("distributed.")]
+    loggers = [logging.getLogger(name) for name in names]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels):
+            logger.setLevel(level)
 
 
 def engine_for(workers: int, scheduler: str | None = None) -> "Engine | None":

@@ -47,7 +47,8 @@ from .manifest import DEFAULT_MANIFEST, EXPERIMENTS, METRICS, Manifest, load_man
 from .seed_stats import summarise_seeds
 
 __all__ = ["RunSpec", "RunOutcome", "IdentificationOutcome", "Reproduction", "scenario_table",
-           "experiment_metrics", "execute_run", "run_identification", "reproduce"]
+           "experiment_metrics", "execute_run", "run_identification", "reproduce",
+           "REPRODUCE_OUTPUTS"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -522,9 +523,54 @@ def reference_reach(manifest: Manifest, experiments, quick: bool) -> dict | None
     return out
 
 
+#: What a reproduction writes at the top of its folder (the outputs of an earlier one that the
+#: folder may hold: see :mod:`softtripod.experiments.staging`).
+REPRODUCE_OUTPUTS = ("report.md", "report.html", "figures", "runs", "metrics.json",
+                     "metrics_seeds.json", "excitation*.csv", "model_identified.toml",
+                     "model_fem_condensed.toml", "tuned.toml", "tuning.json")
+
+
 def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs: int = 2,
               show_progress: bool = True, experiments=None, force: bool = False,
               plant_kind: str | None = None, scheduler: str | None = None) -> Reproduction:
+    """Run the whole reproduction and write ``metrics.json``, the logs, the figures and the report.
+
+    The outputs are written aside and moved into ``out_dir`` together at the end
+    (:func:`~softtripod.experiments.staging.staged_output`): an interrupted or failed run
+    leaves ``out_dir`` as it was, and a finished one replaces every output of an earlier run
+    (with ``experiments``, the other experiments' logs and figures are removed, as the report
+    no longer lists them). The scheduler (if any) is checked before any local work.
+    Parameters and results: see :func:`_reproduce`.
+    """
+    from .engine import check_scheduler_address, probe_scheduler
+    from .staging import staged_output
+
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
+        probe_scheduler(scheduler)
+    final = Path(out_dir).resolve()
+    with staged_output(final, REPRODUCE_OUTPUTS) as stage:
+        rep = _reproduce(stage, quick, manifest_path, jobs, show_progress, experiments, force,
+                         plant_kind, scheduler)
+    return _relocated(rep, stage, final)
+
+
+def _relocated(rep: Reproduction, stage: Path, final: Path) -> Reproduction:
+    """``rep`` with the paths into the staging folder pointing into the output folder."""
+    def moved(path):
+        try:
+            return final / Path(path).relative_to(stage)
+        except (TypeError, ValueError):
+            return path
+    ident = dataclasses.replace(rep.identification, model_path=moved(rep.identification.model_path),
+                                log_path=moved(rep.identification.log_path))
+    return dataclasses.replace(rep, out_dir=final, identification=ident,
+                               controller_model_path=moved(rep.controller_model_path))
+
+
+def _reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs: int = 2,
+               show_progress: bool = True, experiments=None, force: bool = False,
+               plant_kind: str | None = None, scheduler: str | None = None) -> Reproduction:
     """Run the whole reproduction and write ``metrics.json``, the logs, the figures and the report.
 
     Parameters
