@@ -301,3 +301,37 @@ def test_validation_report_from_a_relative_folder(trained, tmp_path, monkeypatch
     assert np.isfinite(row["sensitivity"]["rms_pct"]) and np.isfinite(row["rms_pct"])
     text = (tmp_path / "rom-report" / "report.md").read_text()
     assert "open loop" in text and "sensitivity" in text
+
+
+def test_a_truncated_or_altered_reduced_model_is_refused_and_its_cache_entry_rebuilt(
+        trained, tmp_path, monkeypatch, caplog):
+    import logging
+
+    from softtripod.simulation import reduced_plant
+
+    tripod, rom, _ = trained
+    path = tmp_path / "rom.npz"
+    rom.save(path)
+    with np.load(path) as data:
+        stored = {k: np.array(data[k]) for k in data.files}
+    stored["weights"] = stored["weights"] * 1.01
+    np.savez(path, **stored)
+    with pytest.raises(DataFileError, match="does not match its hash"):
+        ReducedTripodModel.load(path, tripod)
+    rom.save(path)
+    path.write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(DataFileError, match="BadZipFile"):
+        ReducedTripodModel.load(path, tripod)
+    # the cache: a truncated entry is rebuilt (here by a stand-in trainer) with one warning line
+    monkeypatch.setattr(reduced_plant, "model_path", lambda config, settings=None: path)
+    monkeypatch.setattr(reduced_plant, "_tripod_of", lambda config: tripod)
+    monkeypatch.setattr(reduced_plant, "collect_snapshots", lambda *a, **k: {
+        "wall_s": np.zeros(1), "cached": True, "names": ["swing"]})
+    monkeypatch.setattr(reduced_plant, "train_model", lambda t, snaps, settings: rom)
+    with caplog.at_level(logging.WARNING):
+        built = reduced_plant.reduced_model(FemPlantConfig())
+    assert built is rom
+    (line,) = [r.getMessage() for r in caplog.records if r.name == "softtripod.cache"]
+    assert "reduced model is not usable" in line and "BadZipFile" in line and "\n" not in line
+    back = ReducedTripodModel.load(path, tripod)        # healed on disk
+    np.testing.assert_array_equal(back.weights, rom.weights)

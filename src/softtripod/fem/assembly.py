@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 
 import numpy as np
 
@@ -95,21 +94,17 @@ def assembled_pose(tripod, use_cache: bool = True) -> np.ndarray:
     use_cache : bool
         Read and write the on-disk cache.
     """
+    from .._npz_cache import load_npz, save_npz
     from .meshing import cache_dir
     path = cache_dir() / f"tripod-pose-{tripod.level}-{_key(tripod)}.npz"
-    if use_cache and path.exists():
-        try:
-            with np.load(path) as data:
-                x = np.array(data["x"], dtype=float)
+    if use_cache:
+        cached = load_npz(path, "rest pose", required=("x",))
+        if cached is not None:
+            x = np.asarray(cached["x"], dtype=float)
             if x.shape == tripod.rest_positions.shape and np.isfinite(x).all():
                 return x
-        except (OSError, KeyError, ValueError):
-            pass  # solved again below
     x = assemble(tripod)
     if use_cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, x=x)
-        tmp.replace(path)
+        save_npz(path, x=x)
     return x.copy()
 

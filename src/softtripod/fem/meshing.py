@@ -153,20 +153,19 @@ def mesh_tripod(level: str = "coarse", geometry: TripodGeometry | None = None,
     geometry = TripodGeometry() if geometry is None else geometry
     target = MESH_LEVELS[level]
     path = cache_dir() / f"tripod-{level}-{_key(geometry, level, target)}.npz"
-    if use_cache and path.exists():
-        try:
-            with np.load(path) as data:
-                return TripodMesh(nodes=data["nodes"], tets=data["tets"], region=data["region"],
-                                  level=level, mesh_size_mm=float(data["mesh_size_mm"]))
-        except (OSError, KeyError, ValueError):
-            pass  # a corrupt cache entry is regenerated below
+    if use_cache:
+        from .._npz_cache import load_npz
+
+        data = load_npz(path, "mesh", required=("nodes", "tets", "region", "mesh_size_mm"))
+        if data is not None:   # a damaged entry is regenerated below
+            return TripodMesh(nodes=data["nodes"], tets=data["tets"], region=data["region"],
+                              level=level, mesh_size_mm=float(data["mesh_size_mm"]))
     mesh = _search_size(geometry, target, MESH_LAYERS[level], level)
     if use_cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, nodes=mesh.nodes, tets=mesh.tets, region=mesh.region,
+        from .._npz_cache import save_npz
+
+        save_npz(path, nodes=mesh.nodes, tets=mesh.tets, region=mesh.region,
                  mesh_size_mm=mesh.mesh_size_mm)
-        tmp.replace(path)
     return mesh
 
 

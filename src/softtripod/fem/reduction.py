@@ -38,7 +38,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -546,13 +545,11 @@ class ReducedTripodModel:
     # --- files -----------------------------------------------------------------------------
     def save(self, path) -> None:
         """Write the model to ``path`` (.npz; the tripod's parameters in its metadata)."""
-        path = Path(path)
+        from .._npz_cache import save_npz
+
         meta = {"format": REDUCTION_FORMAT, "tripod": tripod_key(self.tripod), "info": self.info}
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, V=self.V, xbar=self.xbar, elements=self.elements, weights=self.weights,
-                 q_rest=self.q_rest, meta=np.array(json.dumps(meta)))
-        tmp.replace(path)
+        save_npz(path, V=self.V, xbar=self.xbar, elements=self.elements, weights=self.weights,
+                 q_rest=self.q_rest, meta=np.array(json.dumps(meta, default=str)))
 
     @classmethod
     def load(cls, path, tripod: Tripod) -> "ReducedTripodModel":
@@ -561,15 +558,27 @@ class ReducedTripodModel:
         Raises
         ------
         DataFileError
-            Unreadable file, another format or another tripod.
+            Unreadable (e.g. truncated) file, content that does not match its hash (altered
+            weights or basis), another format or another tripod.
         """
+        import zipfile
+        import zlib
+
+        from .._npz_cache import content_hash
+
         try:
-            with np.load(path) as data:
-                meta = json.loads(str(data["meta"]))
-                arrays = {k: np.array(data[k]) for k in ("V", "xbar", "elements", "weights",
-                                                         "q_rest")}
-        except (OSError, KeyError, ValueError) as exc:
-            raise DataFileError(f"{path}: not a reduced tripod model ({exc})") from exc
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: np.array(data[k]) for k in data.files}
+            meta = json.loads(str(arrays["meta"]))
+            for k in ("V", "xbar", "elements", "weights", "q_rest"):
+                arrays[k]
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise DataFileError(f"{path}: not a reduced tripod model ({type(exc).__name__}: "
+                                f"{exc})") from exc
+        stored = arrays.pop("_sha256", None)
+        if stored is not None and str(stored) != content_hash(arrays):
+            raise DataFileError(f"{path}: the reduced model's content does not match its hash "
+                                f"(altered or damaged)")
         if meta.get("format") != REDUCTION_FORMAT:
             raise DataFileError(f"{path}: reduced model format {meta.get('format')!r}, "
                                 f"expected {REDUCTION_FORMAT}")

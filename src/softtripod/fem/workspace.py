@@ -325,24 +325,21 @@ def cached_static_map(tripod, use_cache: bool = True) -> StaticMap:
         Read and write the on-disk cache (:func:`softtripod.fem.meshing.cache_dir`).
     """
     import hashlib
-    import os
 
     from .assembly import _key
     from .meshing import cache_dir
     grid = range_grid()
     digest = hashlib.sha256((_key(tripod) + grid.tobytes().hex()).encode()).hexdigest()[:20]
     path = cache_dir() / f"tripod-map-{tripod.level}-{digest}.npz"
-    if use_cache and path.exists():
-        try:
-            return StaticMap.load(path)
-        except (OSError, KeyError, ValueError):
-            pass  # sampled again below
+    from .._npz_cache import load_npz, save_npz
+
+    if use_cache:
+        data = load_npz(path, "static map", required=("grid_rad", "P_mm", "level"))
+        if data is not None:   # else sampled again below
+            return StaticMap(data["grid_rad"], data["P_mm"], str(data["level"]))
     smap = sample_static_map(tripod, grid)
     if use_cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-        smap.save(tmp)
-        tmp.replace(path)
+        save_npz(path, grid_rad=smap.grid_rad, P_mm=smap.P_mm, level=np.array(smap.level))
     return smap
 
 

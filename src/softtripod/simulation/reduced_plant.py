@@ -346,14 +346,14 @@ def collect_snapshots(config: FemPlantConfig, every: int = 2, progress=None,
                                      "training": TRAINING_VERSION,
                                      "dt": config.internal_dt_s}, sort_keys=True).encode())
     path = cache_dir() / f"tripod-snapshots-{config.mesh}-{key.hexdigest()[:20]}.npz"
-    if use_cache and path.exists():
-        try:
-            with np.load(path) as data:
-                return {"x": np.array(data["x"]), "u": np.array(data["u"]),
-                        "run": np.array(data["run"]), "names": list(data["names"]),
-                        "wall_s": np.array(data["wall_s"]), "cached": True}
-        except (OSError, KeyError, ValueError):
-            pass
+    if use_cache:
+        from .._npz_cache import load_npz
+
+        data = load_npz(path, "FEM snapshots", required=("x", "u", "run", "names", "wall_s"))
+        if data is not None:   # else taken again below
+            return {"x": data["x"], "u": data["u"], "run": data["run"],
+                    "names": [str(n) for n in data["names"]], "wall_s": data["wall_s"],
+                    "cached": True}
     runs = training_runs(tripod.geometry)
     xs, us, ids, walls = [], [], [], []
     for i, run in enumerate(runs):
@@ -369,12 +369,10 @@ def collect_snapshots(config: FemPlantConfig, every: int = 2, progress=None,
     out = {"x": np.concatenate(xs), "u": np.concatenate(us), "run": np.concatenate(ids),
            "names": [r.name for r in runs], "wall_s": np.asarray(walls), "cached": False}
     if use_cache:
-        import os
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, x=out["x"], u=out["u"], run=out["run"], names=np.array(out["names"]),
+        from .._npz_cache import save_npz
+
+        save_npz(path, x=out["x"], u=out["u"], run=out["run"], names=np.array(out["names"]),
                  wall_s=out["wall_s"])
-        tmp.replace(path)
     return out
 
 
@@ -467,8 +465,11 @@ def reduced_model(config: FemPlantConfig, settings: ReductionSettings | None = N
     if use_cache and path.exists():
         try:
             return ReducedTripodModel.load(path, tripod)
-        except DataFileError:
-            pass
+        except DataFileError as exc:
+            from .._npz_cache import LOGGER
+
+            LOGGER.warning(f"softtripod: the cached reduced model is not usable ({exc}); "
+                           f"rebuilding it")
     tic = _time.perf_counter()
     snaps = collect_snapshots(config, settings.snapshot_every, progress, use_cache)
     t_snap = _time.perf_counter() - tic
