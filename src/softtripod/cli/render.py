@@ -30,10 +30,17 @@ import numpy as np
 from .._io import check_output_file
 from ..errors import ConfigError
 
-__all__ = ["add_parser", "run", "REST_POSE_DEG"]
+__all__ = ["add_parser", "run", "REST_POSE_DEG", "MAX_SIMULATED_S", "MAX_FPS", "MAX_FRAMES"]
 
 #: Default servo angles of a picture, deg: the kit's rest pose (``softtripod.model.angles``).
 REST_POSE_DEG = (0.0, 0.0, 0.0)
+#: Longest simulated time of a picture after a step (--time) or of a step's animation
+#: (--duration), s: the FEM tripod takes about a second of CPU per simulated second.
+MAX_SIMULATED_S = 60.0
+#: Highest --fps: a screen shows no more, and every frame is a FEM pose drawn.
+MAX_FPS = 120.0
+#: Most frames of an animation (about 10 minutes of drawing on a 2-core machine).
+MAX_FRAMES = 3000
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -76,10 +83,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out must end in one of {', '.join(outputs)}; got {str(args.out)!r}")
     if suffix == VTU_SUFFIX:  # the mesh of the pose a picture would show, not a drawing
         render_pose = _vtu_writer(write_vtu)
-    if args.time is not None and not (np.isfinite(args.time) and args.time >= 0):
-        raise ConfigError(f"--time must be >= 0 s; got {args.time!r}")
-    if not (np.isfinite(args.fps) and args.fps > 0):
-        raise ConfigError(f"--fps must be > 0; got {args.fps!r}")
+    _check_timing(args, suffix in ANIMATION_SUFFIXES)
+    if args.angles_deg is not None and args.log is None:
+        _check_angles(args.angles_deg)
     # before the FEM plant is built (seconds) and the log read; the file is written atomically
     check_output_file(args.out, create_parent=True)
     log = None
@@ -92,6 +98,11 @@ def run(args: argparse.Namespace) -> int:
 
     if log is not None:
         t, u = log.t, log.u
+        frames = (t[-1] - t[0]) * args.fps if t.size else 0.0
+        if animate and frames > MAX_FRAMES:
+            raise ConfigError(f"--log {args.log}: {t[-1] - t[0]:.3g} s at --fps {args.fps:g} "
+                              f"would be {frames:.3g} frames (at most {MAX_FRAMES}); lower "
+                              f"--fps or cut the log")
         if not animate and args.time is not None:
             keep = t <= t[0] + args.time + 1e-12
             t, u = t[keep], u[keep]
@@ -122,6 +133,39 @@ def run(args: argparse.Namespace) -> int:
             render_pose(tripod, plant.snapshot(), angles, args.out, title=f"static, {label}")
     print(f"wrote {args.out}")
     return 0
+
+
+def _check_timing(args, animate: bool) -> None:
+    """--time, --duration and --fps: finite, positive, and within the limits above."""
+    if not (np.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
+        raise ConfigError(f"--fps must be > 0 and at most {MAX_FPS:g} frames per second; "
+                          f"got {args.fps!r}")
+    if args.time is not None:
+        if not (np.isfinite(args.time) and args.time >= 0):
+            raise ConfigError(f"--time must be >= 0 s; got {args.time!r}")
+        if args.log is None and args.time > MAX_SIMULATED_S:
+            raise ConfigError(f"--time must be at most {MAX_SIMULATED_S:g} s after the step "
+                              f"(the FEM tripod is simulated up to it); got {args.time!r}")
+    if not (np.isfinite(args.duration) and 0 < args.duration <= MAX_SIMULATED_S):
+        raise ConfigError(f"--duration must be > 0 and at most {MAX_SIMULATED_S:g} s; got "
+                          f"{args.duration!r}")
+    if animate and args.log is None and args.duration * args.fps > MAX_FRAMES:
+        raise ConfigError(f"--duration {args.duration:g} s at --fps {args.fps:g} would be "
+                          f"{args.duration * args.fps:.0f} frames (at most {MAX_FRAMES})")
+
+
+def _check_angles(angles_deg) -> None:
+    """--angles-deg: finite and within the servo range of softtripod.model.angles."""
+    from ..model.angles import U_MAX_RAD, U_MIN_RAD
+
+    lo, hi = np.degrees(U_MIN_RAD), np.degrees(U_MAX_RAD)
+    shown = " ".join(f"{a:g}" for a in angles_deg)
+    if not np.all(np.isfinite(angles_deg)):
+        raise ConfigError(f"--angles-deg must be three finite angles in degrees; got {shown}")
+    bad = [a for a in angles_deg if not lo <= a <= hi]
+    if bad:
+        raise ConfigError(f"--angles-deg {shown}: every angle must lie in the servo range "
+                          f"{lo:.2f} to {hi:+.2f} deg (from the rest pose); got {bad[0]:g}")
 
 
 def _vtu_writer(write_vtu):
