@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ._options import add_experiments_option, add_progress_option
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "worst_row_summary"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -125,7 +125,43 @@ def run(args: argparse.Namespace) -> int:
                                  sweep=not args.no_sweep, progress=told)
     bar.update(bar.total - bar.n)
     bar.close()
-    worst = max([row["rms_pct"] for row in rep["holdout"] + rep["experiments"]], default=0.0)
-    print(f"report: {report_dir / 'report.md'} ({time.perf_counter() - tic:.0f} s; worst RMS "
-          f"error {worst:.2f} % of a run's range)")
+    print(f"report: {report_dir / 'report.md'} ({time.perf_counter() - tic:.0f} s; "
+          f"{worst_row_summary(rep)})")
     return 0
+
+
+def worst_row_summary(rep: dict) -> str:
+    """The validation's worst RMS error, which row it is and, for a closed loop, its floor.
+
+    A closed-loop row compares two runs that each feed back their own P: the full model differs
+    from itself there (Newton's tolerance halved) by its "sensitivity", the floor no reduced
+    model can beat; an open-loop row (a hold-out run, or an experiment's angles replayed) has
+    none. Saying only "worst RMS error 31 %" hid that the worst row was a closed loop whose floor
+    was 25 %.
+
+    Parameters
+    ----------
+    rep : dict
+        :func:`~softtripod.experiments.reduction_report.validate_reduced_model`'s report.
+    """
+    rows = [(row.get("rms_pct"), f"hold-out run {row['name']}, open loop", None)
+            for row in rep.get("holdout", [])]
+    for row in rep.get("experiments", []):
+        name = f"{row['experiment']}/{row['controller']}"
+        rows.append((row.get("rms_pct"), f"{name} in closed loop",
+                     row.get("sensitivity", {}).get("rms_pct")))
+        replay = row.get("replay", {})
+        rows.append((replay.get("rms_pct"), f"{name} replayed open loop", None))
+    rows = [r for r in rows if r[0] is not None and r[0] == r[0]]
+    if not rows:
+        return "no validation row finished"
+    pct, where, floor = max(rows, key=lambda r: r[0])
+    text = f"worst RMS error {pct:.2f} % of a run's range: {where}"
+    if floor is not None and floor == floor:
+        text += (f", where the full model differs from itself by {floor:.2f} % (the closed "
+                 f"loop's sensitivity floor)")
+    open_loop = [r for r in rows if r[2] is None]
+    if open_loop and where.endswith("closed loop"):
+        p2, w2, _ = max(open_loop, key=lambda r: r[0])
+        text += f"; worst open-loop error {p2:.2f} %: {w2}"
+    return text
