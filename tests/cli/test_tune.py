@@ -1,3 +1,5 @@
+import pytest
+
 from softtripod.cli.main import main
 from softtripod.config import dumps_toml
 from softtripod.tuned import load_tuned
@@ -70,3 +72,94 @@ def test_tune_on_a_local_cluster_gives_the_in_process_tables(tmp_path):
                         jobs, "--no-progress", "--out", outs[jobs].name],
                        cwd=tmp_path, check=True, timeout=240, capture_output=True)
     assert load_tuned(outs["1"]) == load_tuned(outs["2"])
+
+
+def _tune_command(tmp_path, *extra):
+    import os
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    (tmp_path / "step.toml").write_text(STEP)
+    (tmp_path / "start.toml").write_text(dumps_toml(CONTROLLERS))
+    env = {**os.environ, "PYTHONPATH": str(root / "src")}
+    return [sys.executable, "-m", "softtripod.cli.main", "tune", str(tmp_path / "step.toml"),
+            "--from", str(tmp_path / "start.toml"), "--no-progress", *extra], env
+
+
+def test_tune_checks_out_and_its_budget_before_tuning(tmp_path):
+    import subprocess
+    import time
+
+    for extra, message in (
+            (["--out", str(tmp_path / "missing" / "t.toml")], "does not exist"),
+            (["--out", str(tmp_path)], "is a directory"),
+            (["--out", str(tmp_path / "t.toml"), "--budget", "1e9"],
+             "--budget 1000000000: at most 1000 trials per controller"),
+            (["--out", str(tmp_path / "t.toml"), "--budget", "2.5"], "must be an integer")):
+        command, env = _tune_command(tmp_path, *extra)
+        tic = time.monotonic()
+        done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=60)
+        assert done.returncode in (1, 2) and message in done.stderr, done.stderr
+        assert "Traceback" not in done.stderr and time.monotonic() - tic < 15
+    assert not (tmp_path / "t.toml").exists()
+
+
+def _spawned_workers(pid):
+    """PIDs of the worker processes spawned (directly or not) by process ``pid`` (Linux /proc)."""
+    from pathlib import Path
+
+    parents = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes()
+        except OSError:
+            continue
+        parents[int(stat.parent.name)] = (int(fields[1]), b"spawn_main" in cmdline)
+    found, frontier = [], {pid}
+    while frontier:
+        children = {p for p, (ppid, _) in parents.items() if ppid in frontier}
+        found += [p for p in children if parents[p][1]]
+        frontier = children
+    return found
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_of_tune_on_a_local_cluster_prints_one_line_and_no_dask_traceback(tmp_path):
+    """Ctrl-C reaches the whole process group, the local cluster's workers included: pressed
+    while the workers start (then ignored until the cluster is up, so pressed again) and while
+    they run."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    for settle_s in (0.0, 4.0):
+        command, env = _tune_command(tmp_path, "--out", str(tmp_path / "t.toml"), "--jobs", "2",
+                                     "--budget", "6")
+        proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=True)
+        try:
+            deadline = time.monotonic() + 90
+            while not _spawned_workers(proc.pid) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert proc.poll() is None and _spawned_workers(proc.pid), "no worker was spawned"
+            time.sleep(settle_s)
+            while proc.poll() is None and time.monotonic() < deadline:
+                os.killpg(proc.pid, signal.SIGINT)     # as a terminal's Ctrl-C
+                try:
+                    proc.wait(timeout=1)
+                except subprocess.TimeoutExpired:
+                    pass
+            _, stderr = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+        # 130, or killed by a Ctrl-C pressed again while it exits: a shell shows 130 for both
+        assert proc.returncode in (130, -signal.SIGINT), stderr
+        assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+        assert stderr.strip().splitlines() == ["softtripod tune: interrupted"], stderr
+        assert not (tmp_path / "t.toml").exists()

@@ -82,7 +82,11 @@ def main(argv: list[str] | None = None) -> int:
     """
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
-    parser = build_parser(command if command in COMMANDS else None)
+    try:   # the command's module (numpy, scipy, ...) is imported here: Ctrl-C may come now
+        parser = build_parser(command if command in COMMANDS else None)
+    except KeyboardInterrupt:
+        print(f"softtripod {command or ''}".rstrip() + ": interrupted", file=sys.stderr)
+        return 130
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()

@@ -315,7 +315,15 @@ class Engine:
         self.close()
 
     def close(self) -> None:
-        """Disconnect, and stop the local cluster if this engine started one."""
+        """Disconnect, and stop the local cluster if this engine started one.
+
+        A second Ctrl-C while the cluster stops (a few seconds, bounded by Dask's timeouts) is
+        ignored: interrupting the shutdown left Dask's atexit hook to print a traceback.
+        """
+        with _interrupts_for_this_process_only():
+            self._close()
+
+    def _close(self) -> None:
         client, cluster, quiet = self._client, self._cluster, self._quiet
         self._client = self._cluster = self._quiet = None
         try:
