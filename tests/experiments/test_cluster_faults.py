@@ -240,3 +240,16 @@ def test_a_malformed_scheduler_address_is_a_usage_error_of_every_engine_command(
         assert "tcp://host:8786" in error[0] and repr(address) in error[0]
         assert time.monotonic() - tic < 20     # before any local work
         assert not (tmp_path / "o").exists() and not (tmp_path / "r").exists()
+
+
+def test_reproduce_checks_its_scheduler_before_any_local_work(tmp_path):
+    port, = _free_ports(1, start=29331)
+    tic = time.monotonic()
+    done = subprocess.run([sys.executable, "-m", "softtripod.cli.main", "reproduce", "--quick",
+                           "--out", str(tmp_path / "r"), "--scheduler", f"tcp://127.0.0.1:{port}"],
+                          env=ENV, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines() == [
+        f"softtripod reproduce: error: cannot reach the Dask scheduler at tcp://127.0.0.1:{port}: "
+        f"Connection refused"]
+    assert time.monotonic() - tic < 15 and not (tmp_path / "r").exists()

@@ -97,8 +97,7 @@ def run(args) -> int:
                    bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]")
 
         def progress(done_s: float, total_s: float) -> None:
-            bar.n = done_s
-            bar.refresh()
+            bar.update(done_s - bar.n)    # update, not refresh: throttled off a terminal
     try:
         result = run_scenario(scenario, progress=progress)
     finally:
