@@ -13,6 +13,7 @@ dataclass's ``__post_init__``; raise :class:`~softtripod.errors.ParameterError` 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 import types
@@ -102,6 +103,12 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
     raise ConfigError(f"'{path}' must be of type {_type_name(tp)}; got {value!r}")
 
 
+@functools.lru_cache(maxsize=None)
+def _type_hints(cls) -> dict:
+    # resolving the annotations parses their strings each time: a study checks thousands of tables
+    return get_type_hints(cls)
+
+
 def from_dict(cls: type, data: dict, path: str = "") -> Any:
     """Build dataclass ``cls`` from ``data``, naming the dotted key of any error.
 
@@ -120,7 +127,7 @@ def from_dict(cls: type, data: dict, path: str = "") -> Any:
     """
     if not isinstance(data, dict):
         raise ConfigError(f"'{path or cls.__name__}' must be a table; got {data!r}")
-    hints = get_type_hints(cls)
+    hints = _type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
     if unknown:

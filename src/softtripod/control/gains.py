@@ -14,6 +14,7 @@ otherwise; :func:`paper_gain_criterion` returns the number that shows it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -58,8 +59,12 @@ def _step_error(x: float, zeta: float) -> float:
     return abs((s2 * math.exp(s1 * x) - s1 * math.exp(s2 * x)) / (s2 - s1))
 
 
+@functools.lru_cache(maxsize=4096)
 def _normalised_settling(zeta: float, band: float) -> float:
-    """Exact band settling time of the normalised (wn = 1) second-order step response."""
+    """Exact band settling time of the normalised (wn = 1) second-order step response.
+
+    Cached: a pure function of two numbers that costs ~45 ms, asked again for every controller
+    built with the same damping (a study checks thousands of them before its first run)."""
     decay = zeta if zeta < 1.0 else zeta - math.sqrt(zeta * zeta - 1.0)
     # Grow the horizon until the error has been far inside the band for a while (the bound
     # C exp(-decay t) has a polynomial factor at zeta = 1, so no closed-form horizon is safe).

@@ -204,6 +204,8 @@ class TaskResult:
     lost : bool
         The engine lost the task (scheduler lost, no workers left, worker killed every time,
         cancelled): the item was not run, and ``error`` says why.
+    exception : BaseException or None
+        What the task raised (a run's failure, not the engine's), for :meth:`Engine.map`.
     """
 
     index: int

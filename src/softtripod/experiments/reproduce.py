@@ -540,7 +540,33 @@ def reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs
     leaves ``out_dir`` as it was, and a finished one replaces every output of an earlier run
     (with ``experiments``, the other experiments' logs and figures are removed, as the report
     no longer lists them). The scheduler (if any) is checked before any local work.
-    Parameters and results: see :func:`_reproduce`.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output directory (created).
+    quick : bool
+        The reduced run ([quick] overrides: coarse mesh, shorter runs, fewer variants).
+    manifest_path : str or Path
+        The manifest (default: the shipped ``paper/reproduce.toml``, :mod:`softtripod.scenarios`).
+    jobs : int
+        Worker processes of the local Dask cluster (1 = everything in this process).
+    show_progress : bool
+        Show a tqdm progress bar (on stderr).
+    experiments : sequence of str, optional
+        Run only these experiments (default: all seven).
+    force : bool
+        Run even when a run's estimate exceeds the limits (:func:`check_resources`).
+    plant_kind : {"fem", "reduced"}, optional
+        Replace the [plant] kind of every scenario (identification included).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``): the runs go to its workers
+        (``jobs`` is then ignored). The workers write the run logs, so ``out_dir`` must be on a
+        file system they share.
+
+    Returns
+    -------
+    Reproduction
     """
     from .engine import check_scheduler_address, probe_scheduler
     from .staging import staged_output
@@ -571,35 +597,7 @@ def _relocated(rep: Reproduction, stage: Path, final: Path) -> Reproduction:
 def _reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, jobs: int = 2,
                show_progress: bool = True, experiments=None, force: bool = False,
                plant_kind: str | None = None, scheduler: str | None = None) -> Reproduction:
-    """Run the whole reproduction and write ``metrics.json``, the logs, the figures and the report.
-
-    Parameters
-    ----------
-    out_dir : str or Path
-        Output directory (created).
-    quick : bool
-        The reduced run ([quick] overrides: coarse mesh, shorter runs, fewer variants).
-    manifest_path : str or Path
-        The manifest (default: the shipped ``paper/reproduce.toml``, :mod:`softtripod.scenarios`).
-    jobs : int
-        Worker processes of the local Dask cluster (1 = everything in this process).
-    show_progress : bool
-        Show a tqdm progress bar (on stderr).
-    experiments : sequence of str, optional
-        Run only these experiments (default: all seven).
-    force : bool
-        Run even when a run's estimate exceeds the limits (:func:`check_resources`).
-    plant_kind : {"fem", "reduced"}, optional
-        Replace the [plant] kind of every scenario (identification included).
-    scheduler : str, optional
-        Address of a running Dask scheduler (``tcp://host:8786``): the runs go to its workers
-        (``jobs`` is then ignored). The workers write the run logs, so ``out_dir`` must be on a
-        file system they share.
-
-    Returns
-    -------
-    Reproduction
-    """
+    """:func:`reproduce` writing into ``out_dir`` directly (the staging folder)."""
     from .._progress import progress_bar
     from .paper_report import write_paper_report
 
