@@ -233,12 +233,13 @@ def sweep(study_path, out_dir, scheduler: str | None = None, workers: int | None
         ``not_run`` > 0 when the engine lost runs (they run on the next resume).
     """
     from ..._progress import progress_bar
-    from ..engine import Engine, check_scheduler_address
+    from ..engine import Engine, check_scheduler_address, probe_scheduler
     from .report import write_study_report
 
     tic = time.perf_counter()
     if scheduler is not None:
         check_scheduler_address(scheduler)
+        probe_scheduler(scheduler)      # before any local work (e.g. a condensed model)
     else:
         check_local_workers(workers, force)
     study = load_study(study_path)
