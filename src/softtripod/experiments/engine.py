@@ -495,19 +495,61 @@ class Engine:
                     for future in sorted(pending, key=lambda f: index[f.key]):
                         yield TaskResult(index[future.key], error=f"not run: {exc}", lost=True)
                     return
-                for future in sorted(done, key=lambda f: index[f.key]):
+                done = sorted(done, key=lambda f: index[f.key])
+                for n, future in enumerate(done):
                     i = index[future.key]
                     try:
-                        yield TaskResult(i, value=future.result())
+                        result = TaskResult(i, value=self.result(future))
+                    except EngineError as exc:
+                        rest = done[n:] + sorted(pending, key=lambda f: index[f.key])
+                        for lost in rest:
+                            yield TaskResult(index[lost.key], error=f"not run: {exc}", lost=True)
+                        return
                     except Exception as exc:  # noqa: BLE001 - recorded, the study goes on
                         if _is_engine_fault(exc):
-                            yield TaskResult(i, error=f"not run: the engine lost it "
-                                                      f"({describe_failure(exc)})", lost=True)
+                            result = TaskResult(i, error=f"not run: the engine lost it "
+                                                         f"({describe_failure(exc)})", lost=True)
                         else:
-                            yield TaskResult(i, error=describe_failure(exc), exception=exc)
+                            result = TaskResult(i, error=describe_failure(exc), exception=exc)
                     future.release()
+                    yield result
         finally:
             self.cancel(pending)
+
+    def result(self, future):
+        """``future.result()``, giving up (EngineError, and :attr:`lost` set) as :meth:`wait_any`
+        does: a finished task's result lives on its worker, and fetching it from a worker that
+        died waits for a recomputation that a cluster without workers never does.
+
+        Parameters
+        ----------
+        future : distributed.Future
+            From :meth:`submit`.
+
+        Raises
+        ------
+        Exception
+            What the task raised.
+        EngineError
+            The engine lost it.
+        """
+        timeout = _no_worker_timeout_s()
+        unhealthy_since = None
+        while True:
+            try:
+                return future.result(timeout=_POLL_S)
+            except TimeoutError:
+                pass
+            problem = self._health()
+            if problem is None:
+                unhealthy_since = None
+                continue
+            now = time.monotonic()
+            unhealthy_since = now if unhealthy_since is None else unhealthy_since
+            if problem.startswith("lost") or now - unhealthy_since >= timeout:
+                self.lost = problem if problem.startswith("lost") else (
+                    f"{problem} (none for {timeout:g} s)")
+                raise EngineError(self.lost)
 
 
 @contextlib.contextmanager
@@ -541,8 +583,10 @@ def _quiet_dask_logs():
     engine reports a lost scheduler itself, in one line."""
     import distributed  # noqa: F401 - configures its loggers first, so that this overrides them
 
-    names = ["distributed"] + [name for name in logging.root.manager.loggerDict
-                               if name.startswith("distributed.")]
+    # asyncio's too: a result fetch abandoned on a lost worker leaves a task whose exception
+    # ("Task exception was never retrieved") asyncio logs when the task is collected
+    names = ["distributed", "asyncio"] + [name for name in logging.root.manager.loggerDict
+                                          if name.startswith("distributed.")]
     loggers = [logging.getLogger(name) for name in names]
     levels = [logger.level for logger in loggers]
     for logger in loggers:
@@ -550,6 +594,9 @@ def _quiet_dask_logs():
     try:
         yield
     finally:
+        import gc
+
+        gc.collect()     # the abandoned tasks are collected (and their logs dropped) now
         for logger, level in zip(loggers, levels):
             logger.setLevel(level)
 

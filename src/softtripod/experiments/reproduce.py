@@ -697,7 +697,7 @@ def _reproduce(out_dir, quick: bool = False, manifest_path=DEFAULT_MANIFEST, job
                 finished, _ = engine.wait_any(futures)
                 for future in finished:
                     spec, key = futures.pop(future)
-                    outcome = future.result()
+                    outcome = engine.result(future)
                     record(outcome, key)
                     for twin in waiting.get(key, []):
                         record(duplicate(twin, outcome), key)
