@@ -7,6 +7,7 @@ hardware that does not answer, ...), so ``except ValueError`` keeps working.
 
 __all__ = [
     "SofttripodError",
+    "EngineError",
     "ShapeError",
     "NonFiniteError",
     "ConfigError",
@@ -112,3 +113,10 @@ class SimulationDiverged(SofttripodError, ArithmeticError):
 
 class MissingDependencyError(SofttripodError, ImportError):
     """An optional dependency (an extra such as ``softtripod[gym]``) is not installed."""
+
+
+class EngineError(SofttripodError, RuntimeError):
+    """The study engine (Dask scheduler, workers or their connection) failed or lost work.
+
+    Not a failure of the runs it was running: those are "not run", and run again on a resume.
+    """
