@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import argparse
 import json
+
+from ..errors import ConfigError
 import signal
 import sys
 import threading
@@ -59,6 +61,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--natnet-version", default="4.1", help="NatNet version streamed (4.1)")
     parser.add_argument("--no-mismatch", action="store_true",
                         help="nominal plant exactly the synthetic model (default: mismatched)")
+    parser.add_argument("--kit", metavar="KIT.toml",
+                        help="a synthetic kit (or a twin from softtripod calibrate): its [plant] "
+                             "keys, [servo] model, [capture] frame and [wiring] (see "
+                             "docs/hardware.md); needs --plant fem or reduced for [plant]")
+    parser.add_argument("--wiring", metavar="C1,C2,C3", default=None,
+                        help="miswire the kit: board channel i drives arm |Ci|, reversed when "
+                             "negative (e.g. 2,1,-3: servos 1 and 2 swapped, 3 reversed)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds (default: until SIGINT/SIGTERM)")
     parser.set_defaults(func=run)
@@ -94,6 +103,21 @@ def _servo_table(path: str, protocol: str):
     return dataclasses.replace(servo, protocol=protocol)
 
 
+def _kit(args):
+    """The --kit file (an empty description without one); its [plant] needs a FEM plant."""
+    from ..hardware.kit import KitDescription, load_kit
+
+    if not args.kit:
+        return KitDescription()
+    kit = load_kit(args.kit)
+    kind = kit.plant.get("kind")
+    if kit.plant and args.plant == "nominal":
+        raise ConfigError(f"--kit {args.kit} has a [plant] table: give --plant reduced or fem")
+    if kind is not None and kind != args.plant:
+        raise ConfigError(f"--kit {args.kit} is a plant.kind = {kind!r} kit; give --plant {kind}")
+    return kit
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the virtual robot, print its endpoints as JSON, serve until stopped.
 
@@ -108,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         0 after SIGINT/SIGTERM or ``--duration``; 2 when a port is in use (one line on stderr
         naming the port and the flag that changes it).
     """
-    from ..errors import ConfigError, PortInUseError
+    from ..errors import PortInUseError
     from ..hardware.config import ServoDriverConfig
     from ..hardware.emulated_robot import EmulatedRobot, build_emulated_plant
 
@@ -120,8 +144,20 @@ def run(args: argparse.Namespace) -> int:
     servo = ServoDriverConfig(protocol=args.protocol)
     if args.config:
         servo = _servo_table(args.config, args.protocol)
-    plant, dt = build_emulated_plant(args.plant, mismatch=not args.no_mismatch)
+    from ..hardware.kit import parse_wiring
+
+    kit = _kit(args)
+    wiring = parse_wiring(args.wiring) if args.wiring else kit.wiring
+    plant, dt = build_emulated_plant(args.plant, mismatch=not args.no_mismatch,
+                                     table=kit.plant)
+    servo_model = None
+    if kit.servo:
+        from ..simulation.servo import ServoModel
+
+        servo_model = ServoModel(kit.servo_config(resolution_rad=0.0))
     emulated = EmulatedRobot(plant, servo=servo, serial_endpoint=endpoint,
+                             servo_model=servo_model, wiring=wiring,
+                             transform=kit.capture_transform() if args.kit else None,
                              natnet_address=args.address, command_port=args.command_port,
                              data_port=args.data_port, rate_hz=args.rate_hz, version=version,
                              latency_s=args.latency_s, dt_s=dt, multicast_group=args.multicast)

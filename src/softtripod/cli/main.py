@@ -50,6 +50,8 @@ COMMANDS = {
     "render": ("softtripod.cli.render", "draw the FEM tripod (PNG) or animate a run (GIF)"),
     "emulate": ("softtripod.cli.emulate", "run a virtual robot: servo board and motion capture"),
     "robot": ("softtripod.cli.robot", "run a controller on a real (or emulated) robot"),
+    "doctor": ("softtripod.cli.doctor", "bring-up check: servo board, motion capture, servo wiring"),
+    "calibrate": ("softtripod.cli.calibrate", "fit a kit's twin (E, damping, servo lag, frame) to a robot log"),
     "reduce": ("softtripod.cli.reduce", "build the reduced-order FEM tripod and its validation report"),
     "sweep": ("softtripod.cli.sweep", "run a robustness study (scenarios x controllers x factors x seeds)"),
     "tune": ("softtripod.cli.tune", "tune controllers on a step scenario (same optimiser, budget, cost)"),

@@ -28,7 +28,7 @@ __all__ = ["EmulatedRobot", "build_emulated_plant", "EMULATED_REST_POSITION_MM"]
 EMULATED_REST_POSITION_MM = (0.0, 32.7, 0.0)
 
 
-def build_emulated_plant(kind: str = "nominal", mismatch: bool = True):
+def build_emulated_plant(kind: str = "nominal", mismatch: bool = True, table: dict | None = None):
     """A plant for the emulator.
 
     Parameters
@@ -41,6 +41,8 @@ def build_emulated_plant(kind: str = "nominal", mismatch: bool = True):
     mismatch : bool
         Nominal only: make the plant depart from the synthetic model (damping x1.2, input gains
         x(0.9, 1.1, 1.0)), as a real robot departs from its nominal model.
+    table : dict or None
+        "fem" and "reduced": keys of the plant's [plant] table (a synthetic kit's parameters).
 
     Returns
     -------
@@ -57,12 +59,12 @@ def build_emulated_plant(kind: str = "nominal", mismatch: bool = True):
     if kind == "fem":
         from ..simulation.fem_plant import build_fem_plant
 
-        plant = build_fem_plant({}, ())
+        plant = build_fem_plant(dict(table or {}), ())
         return plant, plant.config.internal_dt_s if plant.config is not None else 0.005
     if kind == "reduced":
         from ..simulation.reduced_plant import build_reduced_plant
 
-        plant = build_reduced_plant({}, ())
+        plant = build_reduced_plant(dict(table or {}), ())
         return plant, plant.config.internal_dt_s
     raise ParameterError("The 'kind' parameter of build_emulated_plant must be 'nominal', 'fem' "
                          "or 'reduced'; "
@@ -101,14 +103,18 @@ class EmulatedRobot:
         Capture -> robot transform of the emulated capture volume (None: identity, metres).
     multicast_group : str or None
         Stream frames to this multicast group instead of unicast (Motive: "239.255.42.99").
+    wiring : three signed ints
+        Board channel i drives arm |wiring[i]|, reversed when negative (default (1, 2, 3):
+        wired right); emulates a miswired kit (:func:`softtripod.hardware.kit.rewire_board`).
     """
 
     def __init__(self, plant, servo: ServoDriverConfig | None = None, serial_endpoint="pty",
                  natnet_address: str = "127.0.0.1", command_port: int = 1510, data_port: int = 1511,
                  rate_hz: float = 120.0, version=(4, 1), latency_s: float = 0.0,
                  servo_model=None, dt_s: float = 0.001, transform=None,
-                 multicast_group: str | None = None):
+                 multicast_group: str | None = None, wiring=(1, 2, 3)):
         self.plant = plant
+        self.wiring = tuple(int(c) for c in wiring)
         self.servo = servo
         self.serial_endpoint = serial_endpoint
         self.natnet_address = natnet_address
@@ -154,8 +160,16 @@ class EmulatedRobot:
                                   dt_s=self.dt_s)
         self.robot.reset(np.zeros(3))
         rest_board = whole_board_from_rad(np.zeros(3), servo.offset_deg, servo.sign)
+        command = self.robot.command
+        if self.wiring != (1, 2, 3):
+            from .kit import rewire_board
+
+            robot, wiring, offset = self.robot, self.wiring, servo.offset_deg
+
+            def command(board_deg):
+                robot.command(rewire_board(board_deg, wiring, offset))
         self.board = ServoBoardEmulator(servo.board_protocol(), self.serial_endpoint,
-                                        self.robot.command, initial_deg=rest_board)
+                                        command, initial_deg=rest_board)
         self.natnet = NatNetServerEmulator(self.robot.markers, rate_hz=self.rate_hz,
                                            address=self.natnet_address,
                                            command_port=self.command_port,

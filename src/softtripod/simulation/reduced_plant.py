@@ -48,7 +48,8 @@ from .plant import Plant
 
 __all__ = ["ReducedPlantConfig", "ReducedTripodPlant", "build_reduced_plant", "reduced_model",
            "TrainingRun", "training_runs", "holdout_runs", "collect_snapshots",
-           "perturbation_displacements", "train_model", "TRAINING_VERSION"]
+           "perturbation_displacements", "train_model", "TRAINING_VERSION",
+           "rematerialised_model"]
 
 #: Version of the training set (part of the cache keys).
 TRAINING_VERSION = 1
@@ -80,6 +81,11 @@ class ReducedPlantConfig:
         Newton's stopping tolerance on |dq|_2 (a bound of the largest nodal increment), mm (1e-4).
     model : str, optional
         Path of a reduced model (.npz) for this tripod; default: built on first use and cached.
+    basis : {"own", "default"}
+        "own" (default): the reduced model trained on this tripod. "default": the POD basis and
+        sampled elements trained on the same mesh with the default material and damping,
+        evaluated with this table's material and damping (:func:`rematerialised_model`): no
+        training run, what ``softtripod calibrate`` fits with and writes into a twin's table.
     """
 
     mesh: Literal["coarse", "medium", "fine"] = "coarse"
@@ -94,9 +100,16 @@ class ReducedPlantConfig:
     top_piece_young_kPa: float = 2.5e4
     newton_tol_mm: float = DEFAULT_NEWTON_TOL_MM
     model: str | None = None
+    basis: Literal["own", "default"] = "own"
 
     def __post_init__(self):
         self.fem_config()  # the same checks as the full plant's
+        if self.basis not in ("own", "default"):
+            raise ConfigError(f"The 'basis' parameter of ReducedPlantConfig must be 'own' or "
+                              f"'default'; got {self.basis!r}")
+        if self.basis == "default" and self.model is not None:
+            raise ConfigError("The 'basis' and 'model' parameters of ReducedPlantConfig exclude "
+                              "each other: give one")
 
     def fem_config(self) -> FemPlantConfig:
         """The full plant's configuration of the same tripod."""
@@ -485,6 +498,29 @@ def reduced_model(config: FemPlantConfig, settings: ReductionSettings | None = N
     return model
 
 
+def rematerialised_model(config: FemPlantConfig,
+                         settings: ReductionSettings | None = None) -> ReducedTripodModel:
+    """The reduced model of ``config``'s tripod on the basis trained with the default material.
+
+    The POD basis, the mean shape and the ECSW elements and weights of the mesh's default model
+    (:class:`FemPlantConfig` defaults for the material, mass and damping; built and cached by
+    :func:`reduced_model` on first use) are kept; the element constants (Lame parameters, which
+    scale with E at a fixed Poisson ratio), the masses, the Rayleigh damping and the rest pose
+    are those of ``config``. About 20 ms once the default model is cached, so an optimiser can
+    move E and the damping freely. The basis spans the default tripod's motions: for moduli
+    within tens of percent of the default, the displacement shapes barely change.
+    """
+    default = FemPlantConfig(mesh=config.mesh, law=config.law,
+                             top_piece_young_kPa=config.top_piece_young_kPa,
+                             internal_dt_s=config.internal_dt_s)
+    base = reduced_model(default, settings)
+    if _tripod_of(config).material_key() == base.tripod.material_key() and \
+            (config.damping, config.mass_damping) == (default.damping, default.mass_damping):
+        return base
+    return ReducedTripodModel(_tripod_of(config), base.V, base.xbar, base.elements, base.weights,
+                              info={**base.info, "basis": "default"})
+
+
 # --- the plant ------------------------------------------------------------------------------------
 class ReducedTripodPlant(_SubsteppingPlant):
     """The reduced-order FEM tripod: ``reset(u0)`` settles at the reduced static pose, ``step`` advances.
@@ -517,7 +553,9 @@ class ReducedTripodPlant(_SubsteppingPlant):
         """The :class:`~softtripod.fem.reduction.ReducedTripodModel` (loaded or built on first use)."""
         if self._rom is None:
             fem = self.config.fem_config()
-            if self.config.model is not None:
+            if self.config.basis == "default":
+                self._rom = rematerialised_model(fem)
+            elif self.config.model is not None:
                 self._rom = ReducedTripodModel.load(self.config.model, _tripod_of(fem))
             else:
                 self._rom = reduced_model(fem)
