@@ -46,6 +46,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--calibrate", action="store_true",
                         help="instead of running the controller, visit the [calibration] poses, fit "
                              "the capture -> robot transform and print it as [mocap.transform]")
+    parser.add_argument("--excite", action="store_true",
+                        help="instead of the controller, play the calibration excitation (hold, "
+                             "steps, multi-sines about the rest pose; ~17 s) open loop and log it "
+                             "for softtripod calibrate")
+    parser.add_argument("--excite-scale", type=float, default=1.0, metavar="F",
+                        help="scale the excitation's amplitudes (steps and sines; default 1)")
     parser.set_defaults(func=run)
     return parser
 
@@ -110,8 +116,13 @@ def run(args: argparse.Namespace) -> int:
 
         print(transform_toml(calibrate_robot(config)), end="", flush=True)
         return 0
+    player, duration = None, args.duration
+    if args.excite:
+        from ..cli._excite import excitation_player
+
+        player, duration = excitation_player(config, args.excite_scale, args.duration)
     summary = run_robot(config, status_stream=None if args.quiet else sys.stderr,
-                        log_path=args.log, duration_s=args.duration)
+                        log_path=args.log, duration_s=duration, controller=player)
     report = _json_safe(dataclasses.asdict(summary))
     print(json.dumps(report), flush=True)
     if args.summary:

@@ -268,6 +268,11 @@ class Scenario:
         if isinstance(data, dict) and isinstance(data.get("controller"), dict):
             from ..tuned import resolve_controller_table
             data = {**data, "controller": resolve_controller_table(data["controller"], base_dir)}
+        if isinstance(data, dict) and any(isinstance(data.get(k), dict) and "from" in data[k]
+                                          for k in ("plant", "servo")):
+            from ..twin_file import resolve_kit_table
+            data = {**data, **{k: resolve_kit_table(data[k], base_dir, k)
+                               for k in ("plant", "servo") if k in data}}
         scenario = from_dict(cls, data)
         scenario.base_dir = None if base_dir is None else Path(base_dir)
         scenario.check()

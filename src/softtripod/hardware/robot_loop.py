@@ -536,7 +536,8 @@ def _load_model(spec: str):
 
 def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
               status_stream: IO[str] | None = sys.stderr, handle_signals: bool = True,
-              log_path: str | None = None, duration_s: float | None = None) -> LoopSummary:
+              log_path: str | None = None, duration_s: float | None = None,
+              controller=None) -> LoopSummary:
     """Run the configured controller on the configured robot (or emulator) until stopped.
 
     Parameters
@@ -554,6 +555,8 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
         Overrides ``loop.log_path``.
     duration_s : float or None
         Overrides ``loop.duration_s``, s.
+    controller : softtripod.control.base.Controller or None
+        Runs instead of the ``[controller]`` table's (``robot --excite``: an open-loop player).
 
     Returns
     -------
@@ -585,7 +588,9 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
             raise ConfigError(f"invalid 'loop': {exc}") from exc
     check_link_budget(config.servo, loop_cfg.rate_hz)
     model = _load_model(config.model)
-    controller = build_controller(dict(config.controller), model, loop_cfg.rate_hz, path="controller")
+    if controller is None:
+        controller = build_controller(dict(config.controller), model, loop_cfg.rate_hz,
+                                      path="controller")
     servo_cfg = from_dict(ServoConfig, dict(config.servo_model), "servo_model")
     mocap_cfg = from_dict(NatNetClientConfig, dict(config.mocap), "mocap")
     replica = ServoReplica(ServoModel(servo_cfg.replica()), latency_s=loop_cfg.command_latency_s)
