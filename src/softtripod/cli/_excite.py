@@ -9,7 +9,7 @@ __all__ = ["excitation_player"]
 
 def excitation_player(config, scale: float = 1.0, duration_s: float | None = None):
     """The :class:`~softtripod.identification.kit_excitation.SignalPlayer` of ``robot --excite``
-    and the run's duration (the signal's plus 0.5 s; ``duration_s`` overrides it, s).
+    and the run's duration (the signal's plus 2.5 s; ``duration_s`` overrides it, s).
 
     Raises
     ------
@@ -28,4 +28,4 @@ def excitation_player(config, scale: float = 1.0, duration_s: float | None = Non
         signal.check_within(config.servo.limits_deg)
     except ParameterError as exc:
         raise ConfigError(f"--excite: {exc}; lower --excite-scale") from exc
-    return SignalPlayer(signal), (signal.duration_s + 0.5 if duration_s is None else duration_s)
+    return SignalPlayer(signal), (signal.duration_s + 2.5 if duration_s is None else duration_s)

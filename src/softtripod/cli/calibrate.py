@@ -80,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
     plant = {k: v for k, v in (start.plant if start else {}).items()
              if k not in ("kind", "basis", "internal_dt_s", "model")}
     servo = dict(start.servo) if start else {}
+    if start:
+        plant["_delay_s"] = start.delay_s
     log = read_twin_log(args.log)
     held_out = [read_twin_log(path) for path in args.validate]
     if args.window:

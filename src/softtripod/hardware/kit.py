@@ -12,6 +12,7 @@ a synthetic kit whose parameters depart from the defaults) and as the result of
     [capture]          # robot (model) frame from the capture frame: p_model = R p_log + t
     rotation_deg = [0.0, 2.0, 0.0]      # rotation vector, degrees
     translation_mm = [1.0, -0.5, 2.0]
+    delay_s = 0.006                     # capture time -> servo reaction (twins only)
     [wiring]           # emulator only: board channel i drives arm |channels[i]| (< 0: reversed)
     channels = [1, 2, 3]
 
@@ -122,6 +123,9 @@ class KitDescription:
         Capture (log) frame -> model frame translation, mm.
     wiring : three signed ints
         Board channel -> arm (emulator only).
+    delay_s : float
+        Delay from a logged capture time to the servo's reaction, s (a twin's; the emulator
+        does not add it).
     source : str
         The file it was read from.
     """
@@ -131,6 +135,7 @@ class KitDescription:
     rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     translation_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     wiring: tuple[int, int, int] = (1, 2, 3)
+    delay_s: float = 0.0
     source: str = ""
 
     def capture_transform(self):
@@ -180,6 +185,10 @@ def load_kit(path: str | Path) -> KitDescription:
         if len(arr) != 3 or not all(math.isfinite(x) for x in arr):
             raise ConfigError(f"{path}: 'capture.{key}' must be three finite numbers; got {v!r}")
         values[key] = arr
+    delay = capture.pop("delay_s", 0.0)
+    if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not math.isfinite(delay):
+        raise ConfigError(f"{path}: 'capture.delay_s' must be a number of seconds; got {delay!r}")
+    values["delay_s"] = float(delay)
     if capture:
         raise ConfigError(f"{path}: unknown key(s) capture.{', capture.'.join(sorted(capture))}")
     wiring_table = dict(data.get("wiring", {}))

@@ -46,7 +46,12 @@ __all__ = ["TwinLog", "TwinParameter", "TwinFit", "read_twin_log", "simulate_log
            "noise_level"]
 
 #: Physical parameters fitted by default.
-DEFAULT_FIT = ("young_kPa", "damping", "time_constant_s")
+DEFAULT_FIT = ("young_kPa", "damping", "time_constant_s", "command_delay_s")
+#: The pure delay from a row's capture time to the servo's reaction to that row's command, s:
+#: the capture latency the loop did not subtract, the loop's compute and the serial link (and,
+#: on the emulator, its integration step). Not a plant or servo key: the twin file keeps it as
+#: ``[capture] delay_s``.
+DELAY = "command_delay_s"
 #: The frame's parameters (always fitted).
 FRAME = ("rot_x_deg", "rot_y_deg", "rot_z_deg", "t_x_mm", "t_y_mm", "t_z_mm")
 #: Largest internal step of the twin's simulation, s: one implicit Euler step per frame of a
@@ -54,10 +59,12 @@ FRAME = ("rot_x_deg", "rot_y_deg", "rot_z_deg", "t_x_mm", "t_y_mm", "t_z_mm")
 DEFAULT_TWIN_DT_S = 0.0095
 #: Precision a log must promise for each parameter (standard deviation from the capture noise
 #: alone, all parameters fitted together), or it is refused: relative for the log-scaled ones.
-REQUIRED_SIGMA = {"time_constant_s": 0.002, "rot_x_deg": 0.3, "rot_y_deg": 0.3,
+REQUIRED_SIGMA = {"time_constant_s": 0.002, DELAY: 0.002, "rot_x_deg": 0.3, "rot_y_deg": 0.3,
                   "rot_z_deg": 0.3, "t_x_mm": 0.3, "t_y_mm": 0.3, "t_z_mm": 0.3}
-#: ... for the log-scaled physical parameters: relative standard deviation.
-REQUIRED_RELATIVE_SIGMA = 0.03
+#: ... for the log-scaled physical parameters: relative standard deviation (E to 2 %, so that
+#: 5 % is 2.5 deviations; the damping to 7 %, a third of the 20 % it is wanted to; others 5 %).
+REQUIRED_RELATIVE_SIGMA = {"young_kPa": 0.02, "damping": 0.07}
+_DEFAULT_RELATIVE_SIGMA = 0.05
 #: The capture noise assumed at least, mm (OptiTrack's marker jitter is of this order).
 NOISE_FLOOR_MM = 0.02
 #: Refused when the column-scaled Jacobian's condition number exceeds this.
@@ -168,6 +175,9 @@ def _parameter(key: str, plant_table: dict, servo_table: dict) -> TwinParameter:
 
     plant_defaults = dataclasses.asdict(ReducedPlantConfig())
     servo_defaults = dataclasses.asdict(ServoConfig())
+    if key == DELAY:
+        return TwinParameter(key, "capture", float(plant_table.get("_delay_s", 0.0)), -0.02, 0.05,
+                             log_scale=False)
     if key == "time_constant_s":
         start = float(servo_table.get(key, servo_defaults[key]))
         # linear: the lag may be near 0
@@ -191,12 +201,13 @@ def _plant_and_servo(plant_table: dict, servo_table: dict, values: dict, dt_s: f
     from ..simulation.reduced_plant import ReducedPlantConfig, ReducedTripodPlant
     from ..simulation.servo import ServoConfig, ServoModel
 
-    plant = {k: v for k, v in plant_table.items() if k != "kind"}
+    plant = {k: v for k, v in plant_table.items() if k not in ("kind", "_delay_s")}
     plant.update(basis="default", internal_dt_s=dt_s)
     servo = dict(servo_table)
     servo["resolution_rad"] = 0.0  # the log's u_sent already holds whole board degrees
     for key, (table, value) in values.items():
-        (plant if table == "plant" else servo)[key] = value
+        if table != "capture":
+            (plant if table == "plant" else servo)[key] = value
     config = from_dict(ReducedPlantConfig, plant, "plant")
     return ReducedTripodPlant(config), ServoModel(from_dict(ServoConfig, servo, "servo"))
 
@@ -215,15 +226,24 @@ def simulate_log(log: TwinLog, plant_table: dict | None = None, servo_table: dic
     dt_s : float
         Largest internal step, s.
     """
-    plant, servo = _plant_and_servo(plant_table or {}, servo_table or {}, values or {}, dt_s)
+    values = values or {}
+    plant, servo = _plant_and_servo(plant_table or {}, servo_table or {}, values, dt_s)
+    delay = float(values.get(DELAY, (None, (plant_table or {}).get("_delay_s", 0.0)))[1])
     applied = servo.reset(np.clip(log.u0, *servo.config.range_rad))
     out = np.empty_like(log.P)
     out[0] = plant.reset(applied)
     t, u = log.t, log.u_sent
+    switch = t + delay          # command j acts from switch[j]
+    j = int(np.searchsorted(switch, t[0], side="right")) - 1   # the command acting now
     for k in range(1, t.size):
-        dt = t[k] - t[k - 1]
-        applied = servo.step(u[k - 1], dt)
-        out[k] = plant.step(applied, dt)
+        now = t[k - 1]
+        while j + 1 < t.size and switch[j + 1] < t[k]:
+            if switch[j + 1] > now:
+                servo.step(u[j] if j >= 0 else log.u0, switch[j + 1] - now)
+                now = switch[j + 1]
+            j += 1
+        applied = servo.step(u[j] if j >= 0 else log.u0, t[k] - now)
+        out[k] = plant.step(applied, t[k] - t[k - 1])
     return out
 
 
@@ -286,6 +306,7 @@ class TwinFit:
     dt_s: float = DEFAULT_TWIN_DT_S
     source: str = ""
     dropped: dict = dataclasses.field(default_factory=dict)
+    fixed: dict = dataclasses.field(default_factory=dict)
     noise_mm: float = math.nan
 
     def report_lines(self) -> list[str]:
@@ -324,15 +345,34 @@ def noise_level(P) -> float:
 
 def _weak_parameters(J: np.ndarray, names: list[str], params, noise_mm: float) -> list[str]:
     """Names whose standard deviation from the noise alone exceeds the required precision."""
-    cov = noise_mm ** 2 * np.linalg.pinv(J.T @ J)
-    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    sd = _noise_sd(J, noise_mm)
     log_scaled = {p.key for p in params if p.log_scale}
     weak = []
     for name, value in zip(names, sd):
-        need = REQUIRED_RELATIVE_SIGMA if name in log_scaled else REQUIRED_SIGMA.get(name, math.inf)
+        need = REQUIRED_RELATIVE_SIGMA.get(name, _DEFAULT_RELATIVE_SIGMA) if name in log_scaled \
+            else REQUIRED_SIGMA.get(name, math.inf)
         if not value <= need:
             weak.append((name, float(value), need))
     return weak
+
+
+def _noise_sd(J: np.ndarray, noise_mm: float) -> np.ndarray:
+    """Standard deviations of the parameters from white noise of ``noise_mm`` alone (inf where
+    a column is zero or the columns are dependent)."""
+    norms = np.linalg.norm(J, axis=0)
+    sd = np.full(J.shape[1], math.inf)
+    live = norms > 0
+    if not live.any():
+        return sd
+    Js = J[:, live] / norms[live]
+    try:
+        inv = np.linalg.inv(Js.T @ Js)
+    except np.linalg.LinAlgError:
+        return sd
+    diag = np.diag(inv)
+    if np.all(np.isfinite(diag)) and np.all(diag > 0):
+        sd[live] = noise_mm * np.sqrt(diag) / norms[live]
+    return sd
 
 
 def _identifiability(J: np.ndarray, names: list[str], params, noise_mm: float,
@@ -344,18 +384,19 @@ def _identifiability(J: np.ndarray, names: list[str], params, noise_mm: float,
     norms = np.linalg.norm(J, axis=0)
     dead = [n for n, v in zip(names, norms) if not v > 0]
     if dead:
-        raise IdentifiabilityError(f"{source}: P does not depend on {', '.join(dead)} in this "
-                                   "log; record one that excites it (softtripod robot --excite)")
+        raise IdentifiabilityError(f"{source}: the log cannot identify {', '.join(dead)}: P does "
+                                   "not depend on it in this log; record one that excites it "
+                                   "(softtripod robot --excite)")
     Js = J / norms
     _, s, Vt = np.linalg.svd(Js, full_matrices=False)
     condition = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
-    cov = noise_mm ** 2 * np.linalg.pinv(J.T @ J)
-    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    sd = _noise_sd(J, noise_mm)
     log_scaled = {p.key for p in params if p.log_scale}
     weak = []
     for name, value in zip(names, sd):
-        need = REQUIRED_RELATIVE_SIGMA if name in log_scaled else REQUIRED_SIGMA.get(name, math.inf)
-        if value > need:
+        need = REQUIRED_RELATIVE_SIGMA.get(name, _DEFAULT_RELATIVE_SIGMA) if name in log_scaled \
+            else REQUIRED_SIGMA.get(name, math.inf)
+        if not value <= need:
             unit = " (relative)" if name in log_scaled else ""
             weak.append(f"{name}: +-{value:.3g}{unit} from {noise_mm:.3f} mm of noise, needs "
                         f"+-{need:g}")
@@ -465,13 +506,14 @@ def calibrate_twin(log: TwinLog, fit=DEFAULT_FIT, plant_table: dict | None = Non
     r_start = residual(x0).reshape(-1, 3)
     noise = noise_level(log.P) if noise_mm is None else float(noise_mm)
     J0 = jacobian(x0)
-    dropped = {}
+    dropped, fixed = {}, {}
     while True:
         weak = [w for w in _weak_parameters(J0, names, params, noise) if w[0] in optional]
         if not weak:
             break
         name, value, need = max(weak, key=lambda w: w[1] / w[2])
         j = names.index(name)
+        fixed[name] = (params[j].table, params[j].start)
         dropped[name] = (f"not identifiable from this log: +-{value:.3g}"
                          f"{' (relative)' if params[j].log_scale else ''} from {noise:.3f} mm "
                          f"of noise, needs +-{need:g}; kept at {params[j].start:g}")
@@ -492,7 +534,7 @@ def calibrate_twin(log: TwinLog, fit=DEFAULT_FIT, plant_table: dict | None = Non
     x_scale = np.concatenate([np.where([p.log_scale for p in params], 0.1, 0.01),
                               [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]])
     result = least_squares(residual, x0, jac=jacobian, bounds=(lower, upper), x_scale=x_scale,
-                           method="trf", xtol=1e-6, ftol=1e-9, gtol=1e-8,
+                           method="trf", xtol=1e-5, ftol=1e-6, gtol=1e-8,
                            max_nfev=max(3, max_evaluations // (n_phys + 1)))
     x = result.x
     r = residual(x).reshape(-1, 3)
@@ -500,7 +542,7 @@ def calibrate_twin(log: TwinLog, fit=DEFAULT_FIT, plant_table: dict | None = Non
     condition = float(np.linalg.cond(J / np.linalg.norm(J, axis=0)))
     sigma = _uncertainty(J, r, log.t, x, params, n_phys, bootstrap, seed)
     values = {p.key: p.from_x(float(v)) for p, v in zip(params, x[:n_phys])}
-    return TwinFit(dropped=dropped, noise_mm=noise, values=values, tables={p.key: p.table for p in params},
+    return TwinFit(dropped=dropped, fixed=fixed, noise_mm=noise, values=values, tables={p.key: p.table for p in params},
                    rotation_deg=x[n_phys:n_phys + 3].copy(), translation_mm=x[n_phys + 3:].copy(),
                    sigma=dict(zip(names, sigma)), rms_mm=_rms(r), rms_start_mm=_rms(r_start),
                    condition=condition, evaluations=evaluations[0],
@@ -541,6 +583,7 @@ def predict_log(log: TwinLog, fit: TwinFit) -> tuple[np.ndarray, np.ndarray]:
     from ..hardware.kit import rotation_matrix
 
     values = {k: (fit.tables[k], v) for k, v in fit.values.items()}
+    values.update(fit.fixed)
     P_sim = simulate_log(log, fit.base_plant, fit.base_servo, values, fit.dt_s)
     R = rotation_matrix(fit.rotation_deg)
     return P_sim, log.P @ R.T + fit.translation_mm
@@ -552,15 +595,19 @@ def twin_tables(fit: TwinFit) -> dict:
              **{k: v for k, v in fit.base_plant.items() if k not in ("kind", "basis")},
              "internal_dt_s": fit.dt_s}
     servo = dict(fit.base_servo)
+    capture = {"rotation_deg": [float(v) for v in fit.rotation_deg],
+               "translation_mm": [float(v) for v in fit.translation_mm]}
+    tables = {"plant": plant, "servo": servo, "capture": capture}
+    for key, (table, value) in fit.fixed.items():
+        tables[table]["delay_s" if key == DELAY else key] = float(value)
     for key, value in fit.values.items():
-        (plant if fit.tables[key] == "plant" else servo)[key] = float(value)
+        tables[fit.tables[key]]["delay_s" if key == DELAY else key] = float(value)
     report = {"log": fit.source, "samples": int(fit.t.size),
               "duration_s": float(fit.t[-1] - fit.t[0]),
               "rms_mm": [float(v) for v in fit.rms_mm],
               "rms_defaults_mm": [float(v) for v in fit.rms_start_mm],
               "condition": float(fit.condition), "simulations": int(fit.evaluations),
-              "sigma": {k: float(v) for k, v in fit.sigma.items()}}
-    return {"plant": plant, "servo": servo,
-            "capture": {"rotation_deg": [float(v) for v in fit.rotation_deg],
-                        "translation_mm": [float(v) for v in fit.translation_mm]},
-            "fit": report}
+              "noise_mm": float(fit.noise_mm),
+              "sigma": {k: float(v) for k, v in fit.sigma.items()},
+              "not_identified": dict(fit.dropped)}
+    return {**tables, "fit": report}
