@@ -122,3 +122,32 @@ def test_kit_file_is_read_strictly(tmp_path):
         bad.write_text(text)
         with pytest.raises(ConfigError, match=match):
             load_kit(bad)
+
+
+def test_scenario_takes_plant_and_servo_tables_from_a_twin(tmp_path):
+    from softtripod import scenarios
+    from softtripod.experiments.scenario import load_scenario
+    from softtripod.simulation.reduced_plant import ReducedPlantConfig
+
+    (tmp_path / "twin.toml").write_text(
+        '[plant]\nkind = "reduced"\nbasis = "default"\nyoung_kPa = 270.0\ndamping = 0.012\n'
+        '[servo]\ntime_constant_s = 0.031\n[capture]\nrotation_deg = [0, 0, 0]\n'
+        'translation_mm = [0, 0, 0]\ndelay_s = 0.005\n[fit]\nrms_mm = [0.1, 0.1, 0.1]\n')
+    text = scenarios.path("examples/step_y.toml").read_text()
+    head, _, rest = text.partition("[plant]")
+    rest = rest[rest.index("[sensor]"):]
+    scenario = tmp_path / "on_twin.toml"
+    scenario.write_text(head + '[plant]\nfrom = "twin.toml"\ndamping = 0.02\n\n'
+                        '[servo]\nfrom = "twin.toml"\n\n' + rest)
+    sc = load_scenario(scenario)
+    assert sc.plant == {"kind": "reduced", "basis": "default", "young_kPa": 270.0,
+                        "damping": 0.02}                       # the key beside 'from' wins
+    assert sc.servo.time_constant_s == 0.031
+    assert load_kit(tmp_path / "twin.toml").delay_s == 0.005
+    with pytest.raises(ConfigError, match="basis"):
+        ReducedPlantConfig(basis="mine")
+    with pytest.raises(ConfigError, match="exclude each other"):
+        ReducedPlantConfig(basis="default", model="x.npz")
+    scenario.write_text(head + '[plant]\nfrom = "missing.toml"\n\n' + rest)
+    with pytest.raises(ConfigError, match="plant.from"):
+        load_scenario(scenario)

@@ -10,12 +10,15 @@ returns the latest snapshot at once, so that a plant slower than real time (the 
 busy machine) never stalls the capture stream: frames keep flowing at their rate and the plant
 falls behind, which :attr:`VirtualRobot.lag_s` reports (the catch-up per integration burst is
 capped at ``max_catch_up_s``). If the plant fails (e.g. ``SimulationDiverged``), the thread stops,
-the markers freeze at the last state and :attr:`VirtualRobot.error` holds the exception. Without
+the markers freeze at the last state and :attr:`VirtualRobot.error` holds the exception. Each
+command acts from the middle of the integration step it arrived in (a burst of steps after a
+late wake-up uses, step by step, the commands that had arrived by then). Without
 the thread, :meth:`markers` integrates up to now itself.
 """
 
 from __future__ import annotations
 
+import collections
 import threading
 import time
 
@@ -93,6 +96,8 @@ class VirtualRobot:
             self.plant.reset(self.servo_model.reset(u0))
             self.plant.step(self.servo_model.step(u0, self._dt), self._dt)
             self._command = u0.copy()
+            self._acting = u0.copy()
+            self._pending = collections.deque()
             self._applied = np.asarray(self.servo_model.reset(u0), dtype=float)
             P = np.asarray(self.plant.reset(self._applied), dtype=float)
             self._markers = np.asarray(self.plant.markers(), dtype=float)
@@ -116,6 +121,9 @@ class VirtualRobot:
             if self._thread is None and self.error is None:
                 self._advance()
             self._command = u
+            # Applied from its arrival on (see _advance), not from the start of the integration
+            # burst that follows: bursts come late when the machine is busy.
+            self._pending.append((time.monotonic(), u))
             self.commands_received += 1
 
     def markers(self, t: float | None = None) -> np.ndarray:
@@ -177,6 +185,13 @@ class VirtualRobot:
         with self._lock:
             return self._markers.mean(axis=0)
 
+    def _acting_at(self, wall: float) -> np.ndarray:
+        """The newest command received by the monotonic time ``wall``, s (under the lock)."""
+        pending = self._pending
+        while pending and pending[0][0] <= wall:
+            self._acting = pending.popleft()[1]
+        return self._acting
+
     def _advance(self) -> None:
         """Integrate up to now (capped); the plant is touched by one thread at a time."""
         now = time.monotonic()
@@ -188,12 +203,15 @@ class VirtualRobot:
         self._sim_time += n * self._dt
         self._wall -= todo - n * self._dt  # carry the remainder into the next call
         threaded = self._thread is not None and threading.current_thread() is self._thread
-        for _ in range(n):
+        end = self._wall   # the wall time the state reaches after the n steps
+        for i in range(n):
+            # the command that had arrived by the middle of this step
+            middle = end - (n - i - 0.5) * self._dt
             if threaded:
                 with self._lock:
-                    command = self._command
+                    command = self._acting_at(middle)
             else:
-                command = self._command
+                command = self._acting_at(middle)
             applied = np.asarray(self.servo_model.step(command, self._dt), dtype=float)
             self.plant.step(applied, self._dt)
             if threaded:
