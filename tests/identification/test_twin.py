@@ -7,7 +7,8 @@ from softtripod.hardware.kit import rotation_matrix
 from softtripod.hardware.robot_log import RobotLog
 from softtripod.identification.kit_excitation import TWIN_EXCITATION
 from softtripod.identification.twin import (IdentifiabilityError, TwinLog, calibrate_twin,
-                                            noise_level, read_twin_log, simulate_log)
+                                            command_times, noise_level, read_twin_log,
+                                            simulate_log)
 
 
 def _log(duration_s, signal=TWIN_EXCITATION.evaluate, rate_hz=120.0):
@@ -72,3 +73,16 @@ def test_fit_recovers_lag_damping_and_frame_of_its_own_model(tmp_path, rng):
     assert np.all(fit.rms_mm < 0.04) and np.all(fit.rms_start_mm > fit.rms_mm)
     # the reported deviations cover the actual errors (3 sigma)
     assert abs(fit.values["time_constant_s"] - 0.031) < 3 * fit.sigma["time_constant_s"] + 2e-4
+
+
+def test_command_times_from_the_loop_periods():
+    """Frames handled late (capture time + wait) send their commands late; a loss restarts."""
+    t = np.arange(10) * 0.01
+    wait = np.array([0.0, 0.0, 0.004, 0.0, 0.012, 0.001, 0.0, 0.0, 0.003, 0.0])
+    wall = t + wait + 0.0005                       # when the loop took each frame
+    period_ms = np.concatenate([[np.nan], np.diff(wall) * 1e3])
+    period_ms[6] = np.nan                         # a resume: the count restarts
+    compute_us = np.full(10, 50.0)
+    got = command_times(t, period_ms, compute_us)
+    expected = t + wait + 50e-6
+    assert np.allclose(got, expected, atol=1e-9)

@@ -175,7 +175,8 @@ class EmulatedRobot:
                                            command_port=self.command_port,
                                            data_port=self.data_port, version=tuple(self.version),
                                            latency_s=self.latency_s, transform=self.transform,
-                                           multicast_group=self.multicast_group)
+                                           multicast_group=self.multicast_group,
+                                           exposure_source=self.robot.markers_time)
         self.robot.start()
         try:
             self.board.start()

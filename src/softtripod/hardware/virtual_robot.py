@@ -102,6 +102,7 @@ class VirtualRobot:
             P = np.asarray(self.plant.reset(self._applied), dtype=float)
             self._markers = np.asarray(self.plant.markers(), dtype=float)
             self._wall = time.monotonic()
+            self._markers_wall = self._served_wall = self._wall
             self._sim_time = 0.0
         return P
 
@@ -139,7 +140,14 @@ class VirtualRobot:
         with self._lock:
             if self._thread is None and self.error is None:
                 self._advance()
+            self._served_wall = self._markers_wall
             return self._markers.copy()
+
+    def markers_time(self) -> float:
+        """The monotonic time, s, that the markers last returned by :meth:`markers` show (the
+        end of the integration step they come from: up to a step, or a late wake-up, ago)."""
+        with self._lock:
+            return self._served_wall
 
     def start(self) -> "VirtualRobot":
         """Integrate in a background thread from now on (after :meth:`reset`); returns self."""
@@ -223,6 +231,6 @@ class VirtualRobot:
             markers = np.asarray(self.plant.markers(), dtype=float)
             if threaded:
                 with self._lock:
-                    self._markers = markers
+                    self._markers, self._markers_wall = markers, end
             else:
-                self._markers = markers
+                self._markers, self._markers_wall = markers, end

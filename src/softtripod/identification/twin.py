@@ -43,7 +43,7 @@ from ..errors import ConfigError, DataFileError
 
 __all__ = ["TwinLog", "TwinParameter", "TwinFit", "read_twin_log", "simulate_log",
            "calibrate_twin", "predict_log", "twin_tables", "DEFAULT_FIT", "IdentifiabilityError",
-           "noise_level"]
+           "noise_level", "command_times"]
 
 #: Physical parameters fitted by default.
 DEFAULT_FIT = ("young_kPa", "damping", "time_constant_s", "command_delay_s")
@@ -91,6 +91,9 @@ class TwinLog:
         Applied angles at the first row (the replica's estimate), rad.
     source : str
         The file.
+    command_t : ndarray (N,) or None
+        When each row's command left the loop, s on the capture times' clock, up to a constant
+        the fitted delay absorbs (:func:`command_times`); None: at the capture times.
     """
 
     t: np.ndarray
@@ -98,6 +101,7 @@ class TwinLog:
     u_sent: np.ndarray
     u0: np.ndarray
     source: str = ""
+    command_t: np.ndarray | None = None
 
     @property
     def duration_s(self) -> float:
@@ -108,7 +112,37 @@ class TwinLog:
         keep = (self.t >= start_s) & (self.t < end_s)
         first = int(np.argmax(keep))
         return dataclasses.replace(self, t=self.t[keep], P=self.P[keep], u_sent=self.u_sent[keep],
-                                   u0=self.u_sent[first - 1] if first > 0 else self.u0)
+                                   u0=self.u_sent[first - 1] if first > 0 else self.u0,
+                                   command_t=None if self.command_t is None
+                                   else self.command_t[keep])
+
+
+def command_times(t, period_ms, compute_us) -> np.ndarray:
+    """When each control row's command was written, s, from the log's own columns.
+
+    A row's capture time ``t`` lags the moment the loop got its frame by the frame's transport
+    (and, when the frame is late, by the wait); the loop's wall clock is logged as the period
+    between cycles (``period_ms``), and the command goes out ``compute_us`` after the frame
+    was taken. Within a run of consecutive cycles (a capture loss restarts the count) the wall
+    times are the running sum of the periods; their lead over ``t`` is known up to a constant,
+    taken as the smallest lead of the run (a frame handled at once). Returns t + that lead +
+    the compute time.
+    """
+    t = np.asarray(t, dtype=float)
+    period = np.asarray(period_ms, dtype=float) * 1e-3
+    compute = np.nan_to_num(np.asarray(compute_us, dtype=float) * 1e-6)
+    out = t.copy()
+    start = 0
+    n = t.size
+    while start < n:
+        end = start + 1
+        while end < n and np.isfinite(period[end]):
+            end += 1
+        wall = np.concatenate([[0.0], np.cumsum(period[start + 1:end])])
+        lead = wall - (t[start:end] - t[start])
+        out[start:end] = t[start:end] + lead - lead.min()
+        start = end
+    return out + compute
 
 
 def read_twin_log(path) -> TwinLog:
@@ -135,7 +169,8 @@ def read_twin_log(path) -> TwinLog:
     if np.any(np.diff(t) <= 0):
         raise DataFileError(f"{path}: capture times must increase")
     u0 = ua[0] if np.isfinite(ua[0]).all() else u[0]
-    return TwinLog(t=t - t[0], P=P, u_sent=u, u0=u0, source=str(path))
+    sent = command_times(t, cols["period_ms"][rows], cols["compute_us"][rows])
+    return TwinLog(t=t - t[0], P=P, u_sent=u, u0=u0, source=str(path), command_t=sent - t[0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -233,7 +268,8 @@ def simulate_log(log: TwinLog, plant_table: dict | None = None, servo_table: dic
     out = np.empty_like(log.P)
     out[0] = plant.reset(applied)
     t, u = log.t, log.u_sent
-    switch = t + delay          # command j acts from switch[j]
+    # command j acts from switch[j]
+    switch = (t if log.command_t is None else log.command_t) + delay
     j = int(np.searchsorted(switch, t[0], side="right")) - 1   # the command acting now
     for k in range(1, t.size):
         now = t[k - 1]

@@ -138,6 +138,11 @@ class NatNetServerEmulator:
         dropped-frame detection).
     seed : int
         Seed of the drop draws.
+    exposure_source : callable or None
+        ``exposure_source()`` returns the monotonic time, s, that the markers last returned by
+        ``marker_source`` show (a simulation integrating in bursts lags the wall clock by part
+        of a step); frames carry it as their mid-exposure stamp, so that a client subtracting
+        the frame's latency gets the time the markers show. None: the time they were sampled.
     max_clients : int
         Most unicast subscribers served at once. When a new address subscribes to a full table,
         the newest subscriber is evicted, so that established clients keep their frames under a
@@ -160,8 +165,10 @@ class NatNetServerEmulator:
                  multicast_group: str | None = None, transform: CaptureTransform | None = None,
                  marker_set: str = "tripod", rigid_body_id: int = 1, latency_s: float = 0.0,
                  client_timeout_s: float = 10.0, drop_probability: float = 0.0, seed: int = 0,
-                 max_clients: int = MAX_CLIENTS):
+                 max_clients: int = MAX_CLIENTS,
+                 exposure_source: Callable[[], float] | None = None):
         self.marker_source = marker_source
+        self.exposure_source = exposure_source
         self.rate_hz = rate_hz
         self.address = address
         self.command_port = command_port
@@ -440,7 +447,10 @@ class NatNetServerEmulator:
             t = now - self._t0
             mid = self._ticks()
             try:
-                frame = self.make_frame(self.marker_source(t), t, self.frame_number, mid)
+                markers = self.marker_source(t)
+                if self.exposure_source is not None:
+                    mid = min(mid, int(self.exposure_source() * CLOCK_FREQUENCY_HZ))
+                frame = self.make_frame(markers, t, self.frame_number, mid)
             except Exception as exc:  # a broken source must not kill the server
                 self.source_errors += 1
                 self.last_source_error = exc
