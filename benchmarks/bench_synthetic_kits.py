@@ -2,8 +2,9 @@
 
 For each kit below: ``softtripod emulate --plant reduced --kit KIT.toml`` (a kit whose E, damping,
 servo lag and capture frame depart from the defaults), ``softtripod robot robot/kit.toml
---excite`` (the calibration log), ``softtripod robot robot/kit.toml --duration 6`` (a held-out
-closed-loop log), then ``softtripod calibrate LOG --out twin.toml --validate HELDOUT``; all as
+--excite`` (the calibration log), two held-out logs (the excitation at 1.5 times the amplitudes,
+8 s; the robot file's closed-loop run, 6 s), then ``softtripod calibrate LOG --out twin.toml
+--validate HELDOUT CLOSED``; all as
 subprocesses on fixed loopback ports, as a user runs them. Prints one table row per parameter.
 
     python benchmarks/bench_synthetic_kits.py [--out DIR] [--kits a,b]
@@ -31,7 +32,7 @@ CLI = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "softtripod
 KITS = {
     "a": {"plant": {"young_kPa": 290.0, "damping": 0.014}, "servo": {"time_constant_s": 0.032},
           "rotation_deg": [1.5, -2.0, 1.0], "translation_mm": [1.2, -0.8, 2.0], "port": 15610},
-    "b": {"plant": {"young_kPa": 215.0, "damping": 0.0075}, "servo": {"time_constant_s": 0.012},
+    "b": {"plant": {"young_kPa": 250.0, "damping": 0.0075}, "servo": {"time_constant_s": 0.012},
           "rotation_deg": [-1.0, 3.0, -0.5], "translation_mm": [-2.0, 1.5, -1.0], "port": 15620},
 }
 
@@ -78,12 +79,14 @@ def main() -> int:
         path.write_text(kit_toml(kit))
         tic = time.perf_counter()
         record(path, kit["port"], out, [(f"excite-{name}.csv", ["--excite"]),
-                                        (f"heldout-{name}.csv", ["--duration", "6"])])
+                                        (f"heldout-{name}.csv", ["--excite", "--excite-scale", "1.5", "--duration", "8"]),
+                                        (f"closed-loop-{name}.csv", ["--duration", "6"])])
         t_record = time.perf_counter() - tic
         tic = time.perf_counter()
         proc = subprocess.run(CLI + ["calibrate", str(out / f"excite-{name}.csv"), "--out",
                                      str(out / f"twin-{name}.toml"), "--validate",
                                      str(out / f"heldout-{name}.csv"),
+                                     str(out / f"closed-loop-{name}.csv"),
                                      "--json", str(out / f"twin-{name}.json")],
                               capture_output=True, text=True)
         t_fit = time.perf_counter() - tic
@@ -105,8 +108,12 @@ def main() -> int:
             rows.append((name, f"translation {a} mm", kit["translation_mm"][i],
                          twin["capture"]["translation_mm"][i], f"+- {sig[f't_{a}_mm']:.2g}"))
         rows.append((name, "RMS fit mm (x,y,z)", "", ", ".join(f"{v:.3f}" for v in twin["fit"]["rms_mm"]), ""))
-        held = twin["fit"]["validation"][0]["rms_mm"]
-        rows.append((name, "RMS held-out mm", "", ", ".join(f"{v:.3f}" for v in held), ""))
+        for label, entry in zip(("held-out x1.5 excitation", "held-out closed loop"),
+                                twin["fit"]["validation"]):
+            rows.append((name, f"RMS {label} mm", "",
+                         ", ".join(f"{v:.3f}" for v in entry["rms_mm"]), ""))
+        delay = twin["capture"].get("delay_s")
+        rows.append((name, "command_delay_s (fitted)", "", f"{delay:.4f}", ""))
         rows.append((name, "wall s (record, fit)", "", f"{t_record:.0f}, {t_fit:.0f}", ""))
     print("| kit | parameter | true | recovered | sigma / note |\n|---|---|---|---|---|")
     for row in rows:

@@ -41,6 +41,16 @@ def test_a_log_at_rest_is_refused_naming_the_parameter(tmp_path):
         calibrate_twin(log, fit=("time_constant_s",))
     with pytest.raises(IdentifiabilityError, match="cannot identify"):
         calibrate_twin(log)       # every physical one dropped, the frame's rotation refused
+    # as a user runs it: one line saying which and why, exit code 1, no twin written
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "softtripod.cli.main", "calibrate",
+                           str(tmp_path / "rest.csv"), "--out", str(tmp_path / "twin.toml"),
+                           "--fit", "time_constant_s"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert "refused" in proc.stdout and "cannot identify time_constant_s" in proc.stdout
+    assert not (tmp_path / "twin.toml").exists() and "Traceback" not in proc.stderr
 
 
 def test_unknown_key_is_refused():

@@ -166,8 +166,10 @@ def read_twin_log(path) -> TwinLog:
                             "(about 1 s at 120 Hz; record one with softtripod robot --excite)")
     if not (np.isfinite(P).all() and np.isfinite(u).all() and np.isfinite(t).all()):
         raise DataFileError(f"{path}: non-finite P, t or u_sent in a control row")
-    if np.any(np.diff(t) <= 0):
-        raise DataFileError(f"{path}: capture times must increase")
+    # Two frames of the same markers carry the same capture time (to the log's microseconds):
+    # both commands count, the second sample adds nothing.
+    if np.any(np.diff(t) < 0):
+        raise DataFileError(f"{path}: capture times must not decrease")
     u0 = ua[0] if np.isfinite(ua[0]).all() else u[0]
     sent = command_times(t, cols["period_ms"][rows], cols["compute_us"][rows])
     return TwinLog(t=t - t[0], P=P, u_sent=u, u0=u0, source=str(path), command_t=sent - t[0])
@@ -251,6 +253,11 @@ def simulate_log(log: TwinLog, plant_table: dict | None = None, servo_table: dic
                  values: dict | None = None, dt_s: float = DEFAULT_TWIN_DT_S) -> np.ndarray:
     """P of the twin (model frame, mm, (N, 3)) at the log's times, driven by its ``u_sent``.
 
+    The plant steps on a uniform grid of ``dt_s`` (one implicit Euler step each: the numerical
+    damping of the scheme depends on the step, so a grid that followed the frames' jittery
+    spacing would fold that jitter into the fitted damping); the servo model integrates exactly
+    through every command switch; P is read at the log's times by a cubic spline through the grid.
+
     Parameters
     ----------
     log : TwinLog
@@ -259,28 +266,34 @@ def simulate_log(log: TwinLog, plant_table: dict | None = None, servo_table: dic
     values : dict
         key -> (table, value) overriding them.
     dt_s : float
-        Largest internal step, s.
+        The plant's step, s.
     """
+    from scipy.interpolate import CubicSpline
+
     values = values or {}
-    plant, servo = _plant_and_servo(plant_table or {}, servo_table or {}, values, dt_s)
+    # a hair above dt_s: one internal step per grid step whatever the rounding
+    plant, servo = _plant_and_servo(plant_table or {}, servo_table or {}, values, dt_s * 1.001)
     delay = float(values.get(DELAY, (None, (plant_table or {}).get("_delay_s", 0.0)))[1])
     applied = servo.reset(np.clip(log.u0, *servo.config.range_rad))
-    out = np.empty_like(log.P)
-    out[0] = plant.reset(applied)
     t, u = log.t, log.u_sent
+    m = int(math.ceil((t[-1] - t[0]) / dt_s)) + 1
+    grid = t[0] + dt_s * np.arange(m + 1)
+    out = np.empty((m + 1, 3))
+    out[0] = plant.reset(applied)
     # command j acts from switch[j]
     switch = (t if log.command_t is None else log.command_t) + delay
-    j = int(np.searchsorted(switch, t[0], side="right")) - 1   # the command acting now
-    for k in range(1, t.size):
-        now = t[k - 1]
-        while j + 1 < t.size and switch[j + 1] < t[k]:
+    j = int(np.searchsorted(switch, grid[0], side="right")) - 1   # the command acting now
+    n = t.size
+    for k in range(1, m + 1):
+        now = grid[k - 1]
+        while j + 1 < n and switch[j + 1] < grid[k]:
             if switch[j + 1] > now:
                 servo.step(u[j] if j >= 0 else log.u0, switch[j + 1] - now)
                 now = switch[j + 1]
             j += 1
-        applied = servo.step(u[j] if j >= 0 else log.u0, t[k] - now)
-        out[k] = plant.step(applied, t[k] - t[k - 1])
-    return out
+        applied = servo.step(u[j] if j >= 0 else log.u0, grid[k] - now)
+        out[k] = plant.step(applied, dt_s)
+    return CubicSpline(grid, out, axis=0)(t)
 
 
 def _kabsch(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -343,6 +356,7 @@ class TwinFit:
     source: str = ""
     dropped: dict = dataclasses.field(default_factory=dict)
     fixed: dict = dataclasses.field(default_factory=dict)
+    poor: dict = dataclasses.field(default_factory=dict)
     noise_mm: float = math.nan
 
     def report_lines(self) -> list[str]:
@@ -353,6 +367,8 @@ class TwinFit:
             out.append(f"  {key:18s} = {value:.6g} +- {self.sigma[key]:.2g}")
         for key, why in self.dropped.items():
             out.append(f"  {key:18s}   {why}")
+        for key, why in self.poor.items():
+            out.append(f"  {key:18s}   poorly identified: {why}")
         for i, a in enumerate("xyz"):
             out.append(f"  rotation {a} (deg)    = {self.rotation_deg[i]:+.3f} +- "
                        f"{self.sigma[FRAME[i]]:.2g}")
@@ -578,7 +594,17 @@ def calibrate_twin(log: TwinLog, fit=DEFAULT_FIT, plant_table: dict | None = Non
     condition = float(np.linalg.cond(J / np.linalg.norm(J, axis=0)))
     sigma = _uncertainty(J, r, log.t, x, params, n_phys, bootstrap, seed)
     values = {p.key: p.from_x(float(v)) for p, v in zip(params, x[:n_phys])}
-    return TwinFit(dropped=dropped, fixed=fixed, noise_mm=noise, values=values, tables={p.key: p.table for p in params},
+    poor = {}
+    for name, sd in zip(names, sigma):
+        log_scaled = name in values and params[names.index(name)].log_scale
+        need = (REQUIRED_RELATIVE_SIGMA.get(name, _DEFAULT_RELATIVE_SIGMA) if log_scaled
+                else REQUIRED_SIGMA.get(name, math.inf))
+        spread = sd / abs(values[name]) if log_scaled else sd
+        if spread > need:
+            poor[name] = (f"+-{spread:.3g}{' (relative)' if log_scaled else ''} after the fit "
+                          f"(the residuals' block bootstrap), more than the +-{need:g} asked: "
+                          "indicative only")
+    return TwinFit(dropped=dropped, poor=poor, fixed=fixed, noise_mm=noise, values=values, tables={p.key: p.table for p in params},
                    rotation_deg=x[n_phys:n_phys + 3].copy(), translation_mm=x[n_phys + 3:].copy(),
                    sigma=dict(zip(names, sigma)), rms_mm=_rms(r), rms_start_mm=_rms(r_start),
                    condition=condition, evaluations=evaluations[0],
@@ -645,5 +671,6 @@ def twin_tables(fit: TwinFit) -> dict:
               "condition": float(fit.condition), "simulations": int(fit.evaluations),
               "noise_mm": float(fit.noise_mm),
               "sigma": {k: float(v) for k, v in fit.sigma.items()},
-              "not_identified": dict(fit.dropped)}
+              "not_identified": dict(fit.dropped),
+              "poorly_identified": dict(fit.poor)}
     return {**tables, "fit": report}
