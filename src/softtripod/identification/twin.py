@@ -65,6 +65,10 @@ REQUIRED_SIGMA = {"time_constant_s": 0.002, DELAY: 0.002, "rot_x_deg": 0.3, "rot
 #: 5 % is 2.5 deviations; the damping to 7 %, a third of the 20 % it is wanted to; others 5 %).
 REQUIRED_RELATIVE_SIGMA = {"young_kPa": 0.02, "damping": 0.07}
 _DEFAULT_RELATIVE_SIGMA = 0.05
+#: A parameter of the default set is kept at its start value (not fitted) only when its
+#: deviation from the noise alone exceeds this many times the precision asked; one less well
+#: determined than asked but within this is fitted and flagged "poorly identified".
+DROP_FACTOR = 10.0
 #: The capture noise assumed at least, mm (OptiTrack's marker jitter is of this order).
 NOISE_FLOOR_MM = 0.02
 #: Refused when the column-scaled Jacobian's condition number exceeds this.
@@ -428,7 +432,7 @@ def _noise_sd(J: np.ndarray, noise_mm: float) -> np.ndarray:
 
 
 def _identifiability(J: np.ndarray, names: list[str], params, noise_mm: float,
-                     source: str) -> float:
+                     source: str, skip=frozenset()) -> float:
     """Raise :class:`IdentifiabilityError` when the log cannot pin a parameter down: its
     standard deviation from the noise alone (all parameters fitted together) exceeds the
     required precision, or the columns are nearly dependent. Returns the condition number of
@@ -448,7 +452,7 @@ def _identifiability(J: np.ndarray, names: list[str], params, noise_mm: float,
     for name, value in zip(names, sd):
         need = REQUIRED_RELATIVE_SIGMA.get(name, _DEFAULT_RELATIVE_SIGMA) if name in log_scaled \
             else REQUIRED_SIGMA.get(name, math.inf)
-        if not value <= need:
+        if not value <= need and name not in skip:
             unit = " (relative)" if name in log_scaled else ""
             weak.append(f"{name}: +-{value:.3g}{unit} from {noise_mm:.3f} mm of noise, needs "
                         f"+-{need:g}")
@@ -560,7 +564,11 @@ def calibrate_twin(log: TwinLog, fit=DEFAULT_FIT, plant_table: dict | None = Non
     J0 = jacobian(x0)
     dropped, fixed = {}, {}
     while True:
-        weak = [w for w in _weak_parameters(J0, names, params, noise) if w[0] in optional]
+        # An optional parameter merely loosely determined stays in the fit (flagged after it):
+        # fixing it at a wrong start value would bias the others it correlates with (E's
+        # effect on the dynamics is partly a lag's). Only one the log hardly sees is dropped.
+        weak = [w for w in _weak_parameters(J0, names, params, noise)
+                if w[0] in optional and w[1] > DROP_FACTOR * w[2]]
         if not weak:
             break
         name, value, need = max(weak, key=lambda w: w[1] / w[2])
@@ -578,7 +586,10 @@ def calibrate_twin(log: TwinLog, fit=DEFAULT_FIT, plant_table: dict | None = Non
         n_phys -= 1
         steps = np.delete(steps, j)
         cache.clear()
-    _identifiability(J0, names, params, noise, log.source)
+    # the default set's loosely determined ones are fitted and flagged after the fit
+    _identifiability(J0, names, params, noise, log.source,
+                     skip={w[0] for w in _weak_parameters(J0, names, params, noise)
+                           if w[0] in optional})
     if progress:
         progress(f"start: RMS {np.sqrt(np.mean(r_start ** 2)):.3f} mm; noise {noise:.3f} mm")
     lower = np.concatenate([[p.to_x(p.low) for p in params], np.full(6, -np.inf)])
