@@ -71,7 +71,7 @@ def test_fit_recovers_lag_damping_and_frame_of_its_own_model(tmp_path, rng):
     P_log = (P_model - t) @ R + rng.normal(0.0, 0.02, P_model.shape)     # R^T (p - t)
     _write(tmp_path / "log.csv", TwinLog(t=base.t, P=P_log, u_sent=base.u_sent, u0=base.u0))
     fit = calibrate_twin(read_twin_log(tmp_path / "log.csv"),
-                         fit=("damping", "time_constant_s", "command_delay_s"), max_evaluations=40)
+                         fit=("damping", "time_constant_s", "command_delay_s"), max_evaluations=80)
     assert fit.values["command_delay_s"] == pytest.approx(0.006, abs=0.001)
     assert fit.values["time_constant_s"] == pytest.approx(0.031, abs=0.001)
     assert fit.values["damping"] == pytest.approx(0.013, rel=0.1)

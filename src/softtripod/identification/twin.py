@@ -65,10 +65,9 @@ REQUIRED_SIGMA = {"time_constant_s": 0.002, DELAY: 0.002, "rot_x_deg": 0.3, "rot
 #: 5 % is 2.5 deviations; the damping to 7 %, a third of the 20 % it is wanted to; others 5 %).
 REQUIRED_RELATIVE_SIGMA = {"young_kPa": 0.02, "damping": 0.07}
 _DEFAULT_RELATIVE_SIGMA = 0.05
-#: A parameter of the default set is kept at its start value (not fitted) only when its
-#: deviation from the noise alone exceeds this many times the precision asked; one less well
-#: determined than asked but within this is fitted and flagged "poorly identified".
-DROP_FACTOR = 10.0
+#: A parameter of the default set is held at its start value when its deviation from the
+#: noise alone exceeds this many times the precision asked.
+DROP_FACTOR = 1.0
 #: The capture noise assumed at least, mm (OptiTrack's marker jitter is of this order).
 NOISE_FLOOR_MM = 0.02
 #: Refused when the column-scaled Jacobian's condition number exceeds this.
@@ -361,6 +360,7 @@ class TwinFit:
     dropped: dict = dataclasses.field(default_factory=dict)
     fixed: dict = dataclasses.field(default_factory=dict)
     poor: dict = dataclasses.field(default_factory=dict)
+    converged: bool = True
     noise_mm: float = math.nan
 
     def report_lines(self) -> list[str]:
@@ -383,6 +383,8 @@ class TwinFit:
                    + ", ".join(f"{v:.3f}" for v in self.rms_mm) + " mm (defaults: "
                    + ", ".join(f"{v:.3f}" for v in self.rms_start_mm) + " mm)")
         out.append(f"  condition number of the scaled Jacobian: {self.condition:.3g}")
+        if not self.converged:
+            out.append("  the optimiser stopped at --max-simulations before converging: raise it")
         return out
 
 
@@ -564,9 +566,10 @@ def calibrate_twin(log: TwinLog, fit=DEFAULT_FIT, plant_table: dict | None = Non
     J0 = jacobian(x0)
     dropped, fixed = {}, {}
     while True:
-        # An optional parameter merely loosely determined stays in the fit (flagged after it):
-        # fixing it at a wrong start value would bias the others it correlates with (E's
-        # effect on the dynamics is partly a lag's). Only one the log hardly sees is dropped.
+        # A default parameter the log cannot pin down is held at its start value: left free,
+        # it soaks up what the model misses (E wandered to half its value on synthetic kits and
+        # dragged the lag along); held, it biases the others by its own error, which the report
+        # says it cannot tell.
         weak = [w for w in _weak_parameters(J0, names, params, noise)
                 if w[0] in optional and w[1] > DROP_FACTOR * w[2]]
         if not weak:
@@ -615,7 +618,7 @@ def calibrate_twin(log: TwinLog, fit=DEFAULT_FIT, plant_table: dict | None = Non
             poor[name] = (f"+-{spread:.3g}{' (relative)' if log_scaled else ''} after the fit "
                           f"(the residuals' block bootstrap), more than the +-{need:g} asked: "
                           "indicative only")
-    return TwinFit(dropped=dropped, poor=poor, fixed=fixed, noise_mm=noise, values=values, tables={p.key: p.table for p in params},
+    return TwinFit(converged=bool(result.status > 0), dropped=dropped, poor=poor, fixed=fixed, noise_mm=noise, values=values, tables={p.key: p.table for p in params},
                    rotation_deg=x[n_phys:n_phys + 3].copy(), translation_mm=x[n_phys + 3:].copy(),
                    sigma=dict(zip(names, sigma)), rms_mm=_rms(r), rms_start_mm=_rms(r_start),
                    condition=condition, evaluations=evaluations[0],
@@ -680,6 +683,7 @@ def twin_tables(fit: TwinFit) -> dict:
               "rms_mm": [float(v) for v in fit.rms_mm],
               "rms_defaults_mm": [float(v) for v in fit.rms_start_mm],
               "condition": float(fit.condition), "simulations": int(fit.evaluations),
+              "converged": bool(fit.converged),
               "noise_mm": float(fit.noise_mm),
               "sigma": {k: float(v) for k, v in fit.sigma.items()},
               "not_identified": dict(fit.dropped),
