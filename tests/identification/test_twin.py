@@ -14,7 +14,9 @@ from softtripod.identification.twin import (IdentifiabilityError, TwinLog, calib
 def _log(duration_s, signal=TWIN_EXCITATION.evaluate, rate_hz=120.0):
     t = np.arange(0.0, duration_s, 1.0 / rate_hz)
     u = np.radians(np.floor(np.degrees(signal(t)) + 93.257) - 93.257)   # whole board degrees
-    return TwinLog(t=t, P=np.zeros((t.size, 3)), u_sent=u, u0=np.zeros(3))
+    # the servos start where the log says they were (u_applied of the first row, written as
+    # u_sent below): with the servo's dead band a start 0.26 degree off persists
+    return TwinLog(t=t, P=np.zeros((t.size, 3)), u_sent=u, u0=u[0])
 
 
 def _write(path, log):
