@@ -507,8 +507,8 @@ def rematerialised_model(config: FemPlantConfig,
     :func:`reduced_model` on first use) are kept; the element constants (Lame parameters, which
     scale with E at a fixed Poisson ratio), the masses, the Rayleigh damping and the rest pose
     are those of ``config``. About 20 ms once the default model is cached, so an optimiser can
-    move E and the damping freely. The basis spans the default tripod's motions: for moduli
-    within tens of percent of the default, the displacement shapes barely change.
+    move E and the damping freely. The basis spans the default tripod's motions; how well it
+    serves another modulus has not been measured against a basis trained at that modulus.
     """
     default = FemPlantConfig(mesh=config.mesh, law=config.law,
                              top_piece_young_kPa=config.top_piece_young_kPa,
