@@ -2,12 +2,16 @@
 
 The first line printed on stdout is one JSON object saying where to connect::
 
-    {"serial": ENDPOINT, "natnet": {"address": ..., "command_port": ..., "data_port": ...}}
+    {"serial": ENDPOINT, "natnet": {"address": ..., "command_port": ..., "data_port": ...,
+                                    "multicast_group": "239.255.42.99"}}
 
-(ENDPOINT: a pty path or a ``socket://`` URL). The servo board speaks the kit's or the MegaPi's
+(ENDPOINT: a pty path or a ``socket://`` URL; no ``multicast_group`` with ``--unicast``). Frames
+are streamed by multicast as Motive's default is, from an ephemeral port, so that a client on the
+same host (ours or a third party's) binds the data port itself; ``--unicast`` sends them to each
+connected client instead. The servo board speaks the kit's or the MegaPi's
 protocol and feeds the commanded angles into the plant; the NatNet server streams the plant's three
 markers as marker set ``tripod`` and rigid body 1 (metres, Motive's y-up frame). It runs until
-SIGINT/SIGTERM (exit 0) or ``--duration``; a port in use is one line on stderr naming the port and
+SIGINT (exit 130), SIGTERM (exit 143) or ``--duration`` (exit 0); a port in use is one line on stderr naming the port and
 the flag that moves it, exit code 2. ``softtripod robot CONFIG.toml`` with the endpoint and
 ports in its ``[servo]`` and ``[mocap]`` tables then runs end to end on one machine.
 """
@@ -24,8 +28,12 @@ import threading
 import time
 
 from .. import scenarios
+from ._live import add_live_arguments, check_live_arguments, start_live_view
 
 __all__ = ["add_parser", "run"]
+
+#: Motive's default multicast group.
+MOTIVE_MULTICAST_GROUP = "239.255.42.99"
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -52,9 +60,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="NatNet command port (default 1510; 0 = free port)")
     parser.add_argument("--data-port", type=int, default=1511,
                         help="NatNet data port (default 1511; 0 = free port)")
-    parser.add_argument("--multicast", metavar="GROUP", default=None,
-                        help="stream frames to this multicast group (Motive: 239.255.42.99) "
-                             "instead of unicast")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--multicast", metavar="GROUP", default=MOTIVE_MULTICAST_GROUP,
+                      help="multicast group frames are streamed to, as Motive's default "
+                           f"(default {MOTIVE_MULTICAST_GROUP}); the data port stays free for "
+                           "clients on this host")
+    mode.add_argument("--unicast", action="store_true",
+                      help="stream frames by unicast to each client that connects, from the "
+                           "data port, instead of multicast")
     parser.add_argument("--rate-hz", type=float, default=120.0, help="capture frame rate, Hz (120)")
     parser.add_argument("--latency-s", type=float, default=0.0,
                         help="capture latency the server simulates, s (0)")
@@ -70,6 +83,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                              "negative (e.g. 2,1,-3: servos 1 and 2 swapped, 3 reversed)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds (default: until SIGINT/SIGTERM)")
+    add_live_arguments(parser, "the plant's true P, the servo angles it holds and the board "
+                               "bytes it received")
     parser.set_defaults(func=run)
     return parser
 
@@ -89,7 +104,8 @@ def _serial_endpoint(text: str):
 
 
 #: The command-line flag that moves each endpoint an emulator binds (PortInUseError.role).
-_PORT_FLAGS = {"command": "--command-port", "data": "--data-port", "serial": "--serial"}
+_PORT_FLAGS = {"command": "--command-port", "data": "--data-port", "serial": "--serial",
+               "live": "--live-port"}
 
 
 def _servo_table(path: str, protocol: str):
@@ -129,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
     Returns
     -------
     int
-        0 after SIGINT/SIGTERM or ``--duration``; 2 when a port is in use (one line on stderr
+        0 after ``--duration``, 130 after SIGINT, 143 after SIGTERM (the servers stopped cleanly
+        either way); 2 when a port is in use (one line on stderr
         naming the port and the flag that changes it).
     """
     from ..errors import PortInUseError
@@ -137,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
     from ..hardware.emulated_robot import EmulatedRobot, build_emulated_plant
 
     endpoint = _serial_endpoint(args.serial)
+    check_live_arguments(args)
     try:
         version = tuple(int(v) for v in args.natnet_version.split("."))
     except ValueError as exc:
@@ -160,7 +178,8 @@ def run(args: argparse.Namespace) -> int:
                              transform=kit.capture_transform() if args.kit else None,
                              natnet_address=args.address, command_port=args.command_port,
                              data_port=args.data_port, rate_hz=args.rate_hz, version=version,
-                             latency_s=args.latency_s, dt_s=dt, multicast_group=args.multicast)
+                             latency_s=args.latency_s, dt_s=dt,
+                             multicast_group=None if args.unicast else args.multicast)
     try:
         emulated.start()
     except PortInUseError as exc:
@@ -168,23 +187,79 @@ def run(args: argparse.Namespace) -> int:
               "(0 = any free port)", file=sys.stderr)
         return 2
     except OSError as exc:
+        hint = "" if args.unicast else " (or stream by --unicast, if this host refuses multicast)"
         raise ConfigError(f"cannot open the emulator's endpoints on {args.address} ({exc}); "
-                          "check --address") from exc
+                          f"check --address{hint}") from exc
+    feed = server = sampler = None
     stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    if args.live:
+        from ..hardware.live_feed import LiveFeed
+
+        feed = LiveFeed()
+        try:
+            server = start_live_view(args, feed, "softtripod emulate")
+        except PortInUseError as exc:
+            emulated.stop()
+            print(f"softtripod emulate: error: {exc}; choose another with --live-port "
+                  "(0 = any free port)", file=sys.stderr)
+            return 2
+        except BaseException:
+            emulated.stop()
+            raise
+        sampler = threading.Thread(target=_sample, args=(emulated, feed, stop, args.rate_hz),
+                                   name="live-sampler", daemon=True)
+        sampler.start()
+    received = []
+
+    def _on_signal(signum, _frame):
+        received.append(signum)
+        stop.set()
+
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        _serve(emulated, stop, args.duration)
+        _serve(emulated, stop, args.duration, live_url=server.url if server else None)
     finally:
+        stop.set()
+        if sampler is not None:
+            sampler.join(timeout=2.0)
+        if server is not None:
+            server.stop()
         emulated.stop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    if received:
+        # The shell's convention, as every other command: 130 after Ctrl-C, 143 after SIGTERM.
+        print("softtripod emulate: " + ("interrupted" if received[0] == signal.SIGINT
+                                        else "terminated"), file=sys.stderr, flush=True)
+        return 128 + int(received[0])
     return 0
 
 
-def _serve(emulated, stop: threading.Event, duration_s: float | None) -> None:
+def _sample(emulated, feed, stop: threading.Event, rate_hz: float) -> None:
+    """Feed the live view the plant's true P, the angles its servos hold and the board degrees
+    received, at the capture rate (Hz, at most 200) until ``stop``."""
+    import numpy as np
+
+    period = 1.0 / min(float(rate_hz), 200.0)
+    start = last = time.monotonic()
+    k = 0
+    while not stop.wait(max(0.0, start + k * period - time.monotonic())):
+        k += 1
+        now = time.monotonic()
+        board = emulated.board.last_deg
+        feed.publish(now - start, emulated.robot.position, None, emulated.robot.applied_rad,
+                     None if board is None else np.asarray(board, dtype=float), None,
+                     now - last if k > 1 else float("nan"), float("nan"))
+        last = now
+
+
+def _serve(emulated, stop: threading.Event, duration_s: float | None,
+           live_url: str | None = None) -> None:
     """Print the endpoints, then a status line every 5 s until ``stop`` or ``duration_s`` (s)."""
-    print(json.dumps(emulated.endpoints()), flush=True)
+    endpoints = emulated.endpoints()
+    if live_url is not None:
+        endpoints["live"] = live_url
+    print(json.dumps(endpoints), flush=True)
     start = time.monotonic()
     next_report = start + 5.0
     reported = False

@@ -175,6 +175,9 @@ class RobotLoop:
         Estimates the applied angles at capture times.
     status_stream : file-like or None
         Where the live status line goes (None: nowhere).
+    live_feed : LiveFeed or None
+        Gets one row per control cycle for the live view
+        (:mod:`softtripod.hardware.live_feed`: written without a lock, never waits for readers).
 
     Attributes
     ----------
@@ -184,7 +187,8 @@ class RobotLoop:
     """
 
     def __init__(self, controller, driver: ServoDriver, source, reference: Callable, config,
-                 replica: ServoReplica, status_stream: IO[str] | None = None):
+                 replica: ServoReplica, status_stream: IO[str] | None = None,
+                 live_feed=None):
         self.stop_cause = "stop_event"
         self.controller = controller
         self.driver = driver
@@ -193,6 +197,7 @@ class RobotLoop:
         self.config = config
         self.replica = replica
         self.status_stream = status_stream
+        self.live_feed = live_feed
         self.summary = None
 
     # ----------------------------------------------------------------- helpers
@@ -305,6 +310,15 @@ class RobotLoop:
         summary, driver = self.summary, self.driver
         summary.driver_stalls = driver.watchdog_trips
         summary.timing = timing_figures(st.periods if st else [], st.computes if st else [])
+        if self.live_feed is not None:
+            # what publishing to the live view took per cycle, on top of the compute time
+            pub = np.asarray(st.publishes if st else [], dtype=float)
+            work = pub + np.asarray(st.computes[:pub.size] if st else [], dtype=float)
+            summary.timing.update(
+                publish_p50_us=float(np.percentile(pub, 50)) * 1e6 if pub.size else math.nan,
+                publish_p99_us=float(np.percentile(pub, 99)) * 1e6 if pub.size else math.nan,
+                compute_and_publish_p99_us=float(np.percentile(work, 99)) * 1e6
+                if work.size else math.nan)
         summary.safe_pose_sent = bool(driver.safe_pose_sent)
         summary.last_board_deg = driver.last_written_deg
         summary.driver_write_failures = driver.write_failures
@@ -374,7 +388,8 @@ class RobotLoop:
             self._status(f"servo board silent: {driver.unanswered} commands without a reply "
                          f"(limit {driver.config.max_unanswered}); stopping", final=True)
             return "board_silent"
-        if driver.unanswered >= UNANSWERED_WARNING and not st.warned_unanswered:
+        if driver.config.protocol == "megapi" and driver.unanswered >= UNANSWERED_WARNING \
+                and not st.warned_unanswered:
             st.warned_unanswered = True
             self._status(f"servo board: {driver.unanswered} commands without a reply; the loop "
                          f"stops at {driver.config.max_unanswered}", final=True)
@@ -455,10 +470,17 @@ class RobotLoop:
             st.log.write(st.cycle, "control", t, frame.frame_number, P=P, ref=ref[0], u_cmd=u_cmd,
                          u_sent=u_sent, u_applied=u_applied, error_mm=error,
                          compute_us=compute * 1e6, period_ms=period * 1e3)
+        feed = self.live_feed
+        if feed is not None:
+            p0 = time.perf_counter_ns()
+            feed.publish(t, P, ref[0], u_sent, self.driver.written_board,
+                         self.controller.diagnostic("d_hat"), period, compute)
+            st.publishes.append((time.perf_counter_ns() - p0) * 1e-9)
         st.cycle += 1
         self.summary.cycles = st.cycle
         self.summary.final_error_mm = error
-        if self.config.status_interval_s > 0 and now >= st.next_status:
+        # The first status line waits for the first period: a rate needs two cycles.
+        if self.config.status_interval_s > 0 and st.periods and now >= st.next_status:
             st.next_status = now + self.config.status_interval_s
             fig = timing_figures(st.periods[-500:], st.computes[-500:])
             self._status(f"t {t:7.2f} s | rate {fig['rate_hz']:6.1f} Hz | jitter p50 "
@@ -487,6 +509,7 @@ class _LoopState:
     cycle: int = 0
     periods: list = dataclasses.field(default_factory=list)
     computes: list = dataclasses.field(default_factory=list)
+    publishes: list = dataclasses.field(default_factory=list)   # live-view publish times, s
 
 
 def check_link_budget(servo, rate_hz: float) -> float:
@@ -537,7 +560,7 @@ def _load_model(spec: str):
 def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
               status_stream: IO[str] | None = sys.stderr, handle_signals: bool = True,
               log_path: str | None = None, duration_s: float | None = None,
-              controller=None) -> LoopSummary:
+              live_feed=None, controller=None) -> LoopSummary:
     """Run the configured controller on the configured robot (or emulator) until stopped.
 
     Parameters
@@ -555,6 +578,8 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
         Overrides ``loop.log_path``.
     duration_s : float or None
         Overrides ``loop.duration_s``, s.
+    live_feed : LiveFeed or None
+        Receives one row per control cycle (the live view reads it; publishing never blocks).
     controller : softtripod.control.base.Controller or None
         Runs instead of the ``[controller]`` table's (``robot --excite``: an open-loop player).
 
@@ -600,7 +625,7 @@ def run_robot(config: RobotConfig, stop_event: threading.Event | None = None,
     client = NatNetClient(mocap_cfg)
     loop = RobotLoop(controller, ServoDriver(config.servo), client,
                      config.reference.build, loop_cfg, replica,
-                     status_stream=status_stream)
+                     status_stream=status_stream, live_feed=live_feed)
 
     def _on_signal(signum, _frame):
         loop.stop_cause = "signal"
