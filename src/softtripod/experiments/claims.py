@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from ..errors import ConfigError
 from .protocol import PROTOCOL, clopper_pearson, decide, median_interval
 
 __all__ = ["Claim", "CLAIMS", "ClaimResult", "evaluate_claims", "settling_ratio"]
@@ -61,7 +62,7 @@ class Claim:
 
     def __post_init__(self):
         if self.source not in ("paper", "ours"):
-            raise ValueError(f"Claim {self.key!r}: source must be 'paper' or 'ours'; got {self.source!r}")
+            raise ConfigError(f"Claim {self.key!r}: source must be 'paper' or 'ours'; got {self.source!r}")
 
 
 CLAIMS = (

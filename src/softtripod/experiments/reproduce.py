@@ -507,18 +507,20 @@ def _rejection_job(manifest: Manifest, experiments, model_path: str, quick: bool
 def _set_dotted(data: dict, key: str, value, experiment: str) -> None:
     """Set ``data[a][b][0][c] = value`` for the key "a.b.0.c" (list items by index)."""
     *parents, last = key.split(".")
+    missing = ConfigError(f"experiments.{experiment}.vary: the scenario has no '{key}'")
     node = data
     try:
         for part in parents:
             node = node[int(part)] if isinstance(node, list) else node[part]
         if isinstance(node, list):
             node[int(last)] = value
-        elif last in node:
-            node[last] = value
-        else:
-            raise KeyError(last)
+            return
+        present = last in node
     except (KeyError, IndexError, ValueError, TypeError) as exc:
-        raise ConfigError(f"experiments.{experiment}.vary: the scenario has no '{key}'") from exc
+        raise missing from exc
+    if not present:
+        raise missing
+    node[last] = value
 
 
 def _dedupe_key(spec: RunSpec) -> str:

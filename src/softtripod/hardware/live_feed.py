@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ParameterError
+
 __all__ = ["COLUMNS", "LiveFeed"]
 
 #: Column names of a row, with units.
@@ -51,7 +53,7 @@ class LiveFeed:
 
     def __init__(self, capacity: int = 4096):
         if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 2:
-            raise ValueError(f"The 'capacity' parameter of LiveFeed must be an integer >= 2; "
+            raise ParameterError(f"The 'capacity' parameter of LiveFeed must be an integer >= 2; "
                              f"got {capacity!r}")
         self.capacity = capacity
         self.columns = COLUMNS
