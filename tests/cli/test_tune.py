@@ -138,8 +138,9 @@ def test_ctrl_c_of_tune_on_a_local_cluster_prints_one_line_and_no_dask_traceback
     import time
 
     for settle_s in (0.0, 4.0):
+        # a budget the signal always interrupts: on an idle machine 6 trials end within 4 s
         command, env = _tune_command(tmp_path, "--out", str(tmp_path / "t.toml"), "--jobs", "2",
-                                     "--budget", "6")
+                                     "--budget", "300")
         proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True, start_new_session=True)
         try:

@@ -58,7 +58,8 @@ def test_bad_arguments():
 
 def test_scenario_estimate_counts_rk4_substeps_and_bounds_the_measured_memory():
     scenario = load_scenario(STEP)
-    scenario.run = dataclasses.replace(scenario.run, duration_s=1.0)
+    # the python loop, whose rows tracemalloc sees (the compiled loop's arrays are numba's)
+    scenario.run = dataclasses.replace(scenario.run, duration_s=1.0, engine="python")
     est = estimate_scenario(scenario)
     # dt = 1/1200 s, internal_dt_s = 0.5 ms: 2 RK4 sub-steps per grid step
     assert est.plant_substeps == 2 and est.grid_steps == 1201

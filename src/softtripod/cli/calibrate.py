@@ -54,7 +54,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Check every input, fit, print the report, write the twin; 0 on success."""
+    """Check every input, fit, print the report, write the twin; 0 on success.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``softtripod calibrate`` command line (:func:`add_parser`).
+    """
     from .._io import atomic_write, check_output_file
     from ..config import dumps_toml
     from ..errors import ConfigError

@@ -38,7 +38,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the checks, print one line per finding; 0 when all are ok."""
+    """Run the checks, print one line per finding; 0 when all are ok.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``softtripod doctor`` command line (:func:`add_parser`).
+    """
     from .._io import atomic_write, check_output_file
     from ..errors import ConfigError
     from ..hardware.config import load_robot_config

@@ -172,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
     if kit.servo:
         from ..simulation.servo import ServoModel
 
-        servo_model = ServoModel(kit.servo_config(resolution_rad=0.0))
+        servo_model = ServoModel(kit.servo_config({"resolution_rad": 0.0}))
     emulated = EmulatedRobot(plant, servo=servo, serial_endpoint=endpoint,
                              servo_model=servo_model, wiring=wiring,
                              transform=kit.capture_transform() if args.kit else None,

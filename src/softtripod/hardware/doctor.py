@@ -44,7 +44,17 @@ _GAIN_RANGE = (0.33, 3.0)
 
 @dataclasses.dataclass
 class Finding:
-    """One line of the report: ``ok`` (True) or a fix to make."""
+    """One line of the report: ``ok`` (True) or a fix to make.
+
+    Attributes
+    ----------
+    topic : str
+        What was checked ("serial", "natnet", "servo 2", ...).
+    ok : bool
+        True when nothing needs fixing.
+    text : str
+        What was found, or what to fix, in one line.
+    """
 
     topic: str
     ok: bool
@@ -57,7 +67,21 @@ class Finding:
 
 @dataclasses.dataclass
 class DoctorReport:
-    """All findings, the measured gain (mm/rad, or None) and the time taken, s."""
+    """All findings of a doctor run.
+
+    Attributes
+    ----------
+    findings : list of Finding
+        In the order they were checked.
+    gain_mm_per_rad : list or None
+        Measured (3, 3) gain dP/du of the probe moves, mm/rad (None when no servo was moved).
+    rest_mm : list or None
+        P at rest before the probe moves, mm.
+    wiring : list or None
+        The wiring that explains the measured gain best ("2,1,-3" form, as ints), or None.
+    duration_s : float
+        Time taken, s.
+    """
 
     findings: list = dataclasses.field(default_factory=list)
     gain_mm_per_rad: list | None = None

@@ -39,7 +39,13 @@ _TABLES = ("plant", "servo", "capture", "wiring", "fit")
 
 
 def rotation_matrix(rotation_deg) -> np.ndarray:
-    """Rotation matrix (3, 3) of a rotation vector given in degrees (Rodrigues' formula)."""
+    """Rotation matrix (3, 3) of a rotation vector given in degrees (Rodrigues' formula).
+
+    Parameters
+    ----------
+    rotation_deg : array_like (3,)
+        Rotation vector: axis times angle, degrees.
+    """
     w = np.radians(np.asarray(rotation_deg, dtype=float))
     angle = float(np.linalg.norm(w))
     if angle < 1e-12:
@@ -50,7 +56,13 @@ def rotation_matrix(rotation_deg) -> np.ndarray:
 
 
 def rotation_vector_deg(R) -> np.ndarray:
-    """The rotation vector (degrees, (3,)) of a rotation matrix, the inverse of :func:`rotation_matrix`."""
+    """The rotation vector (degrees, (3,)) of a rotation matrix, the inverse of :func:`rotation_matrix`.
+
+    Parameters
+    ----------
+    R : array_like (3, 3)
+        A rotation matrix.
+    """
     R = np.asarray(R, dtype=float)
     cos = max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0))
     angle = math.acos(cos)
@@ -62,6 +74,11 @@ def rotation_vector_deg(R) -> np.ndarray:
 
 def parse_wiring(text: str) -> tuple[int, int, int]:
     """``"2,1,-3"`` -> (2, 1, -3): board channel i drives arm |c_i|, reversed when c_i < 0.
+
+    Parameters
+    ----------
+    text : str
+        Three comma-separated signed arm numbers.
 
     Raises
     ------
@@ -79,7 +96,13 @@ def parse_wiring(text: str) -> tuple[int, int, int]:
 
 
 def wiring_text(channels) -> str:
-    """The wiring as the command line writes it ("2,1,-3")."""
+    """The wiring as the command line writes it ("2,1,-3").
+
+    Parameters
+    ----------
+    channels : sequence of 3 ints
+        Signed arm number driven by each board channel (:func:`parse_wiring`).
+    """
     return ",".join(str(int(c)) for c in channels)
 
 
@@ -149,16 +172,27 @@ class KitDescription:
         # The emulator streams T^-1(p_model); the client (identity) logs 1000 * that in mm.
         return CaptureTransform(rotation=tuple(map(tuple, R)), translation=tuple(t), scale=1000.0)
 
-    def servo_config(self, **overrides):
-        """The kit's :class:`~softtripod.simulation.servo.ServoConfig` (``overrides`` on top)."""
+    def servo_config(self, overrides: dict | None = None):
+        """The kit's :class:`~softtripod.simulation.servo.ServoConfig`.
+
+        Parameters
+        ----------
+        overrides : dict, optional
+            ``[servo]`` keys set on top of the kit's.
+        """
         from ..config import from_dict
         from ..simulation.servo import ServoConfig
 
-        return from_dict(ServoConfig, {**self.servo, **overrides}, "servo")
+        return from_dict(ServoConfig, {**self.servo, **(overrides or {})}, "servo")
 
 
 def load_kit(path: str | Path) -> KitDescription:
     """Read a kit (or twin) file strictly.
+
+    Parameters
+    ----------
+    path : str or Path
+        A kit file (``emulate --kit``) or a twin written by ``softtripod calibrate``.
 
     Raises
     ------

@@ -134,6 +134,12 @@ def list_serial_ports(lister=None) -> list[SerialPortInfo]:
 
 
 def find_servo_ports(lister=None) -> list[SerialPortInfo]:
-    """The ports whose USB identity is a known servo board, best candidates first."""
+    """The ports whose USB identity is a known servo board, best candidates first.
+
+    Parameters
+    ----------
+    lister : callable or None
+        As for :func:`list_serial_ports`.
+    """
     ports = [p for p in list_serial_ports(lister) if p.board is not None]
     return sorted(ports, key=lambda p: (p.board.rank, p.device))

@@ -151,6 +151,11 @@ def command_times(t, period_ms, compute_us) -> np.ndarray:
 def read_twin_log(path) -> TwinLog:
     """The control rows of a robot log (:func:`softtripod.hardware.robot_log.read_robot_log`).
 
+    Parameters
+    ----------
+    path : str or Path
+        A robot log CSV (``softtripod robot ... --excite`` writes one).
+
     Raises
     ------
     DataFileError
@@ -338,6 +343,22 @@ class TwinFit:
         Predicted and measured (transformed) P, model frame, mm.
     t : ndarray (N,)
         Times, s.
+    base_plant, base_servo : dict
+        The ``[plant]`` and ``[servo]`` tables the fitted values were set on.
+    dt_s : float
+        Grid step of the twin's simulation, s.
+    source : str
+        The log's path.
+    dropped : dict
+        Default parameters the log could not identify: name -> why (they are held at their start).
+    fixed : dict
+        Those held parameters: name -> (table, value).
+    poor : dict
+        Parameters fitted but less precisely than required: name -> why ("indicative only").
+    converged : bool
+        Whether the least-squares solver reported convergence.
+    noise_mm : float
+        The capture noise estimated from the log, mm.
     """
 
     values: dict
@@ -655,7 +676,15 @@ def _uncertainty(J, r, t, x, params, n_phys, bootstrap, seed) -> np.ndarray:
 
 
 def predict_log(log: TwinLog, fit: TwinFit) -> tuple[np.ndarray, np.ndarray]:
-    """The twin's P on another log against that log's P in the model frame (mm, (N, 3) each)."""
+    """The twin's P on another log against that log's P in the model frame (mm, (N, 3) each).
+
+    Parameters
+    ----------
+    log : TwinLog
+        A log read by :func:`read_twin_log` (another run of the same kit).
+    fit : TwinFit
+        The twin, from :func:`calibrate_twin`.
+    """
     from ..hardware.kit import rotation_matrix
 
     values = {k: (fit.tables[k], v) for k, v in fit.values.items()}

@@ -523,13 +523,20 @@ def rematerialised_model(config: FemPlantConfig,
     are those of ``config``. About 20 ms once the default model is cached, so an optimiser can
     move E and the damping freely. The basis spans the default tripod's motions; how well it
     serves another modulus has not been measured against a basis trained at that modulus.
+
+    Parameters
+    ----------
+    config : FemPlantConfig
+        The material, mass and damping to evaluate the default basis with.
+    settings : ReductionSettings, optional
+        Settings of the default model (default: :class:`ReductionSettings`' defaults).
     """
     default = FemPlantConfig(mesh=config.mesh, law=config.law,
                              top_piece_young_kPa=config.top_piece_young_kPa,
                              internal_dt_s=config.internal_dt_s)
     base = reduced_model(default, settings)
     if _tripod_of(config).material_key() == base.tripod.material_key() and \
-            (config.damping, config.mass_damping) == (default.damping, default.mass_damping):
+            config.rayleigh() == default.rayleigh():
         return base
     return ReducedTripodModel(_tripod_of(config), base.V, base.xbar, base.elements, base.weights,
                               info={**base.info, "basis": "default"})
