@@ -1,5 +1,6 @@
 """The README's Python example runs as written, from a folder that is not a checkout."""
 
+import math
 import os
 import re
 import subprocess
@@ -36,16 +37,42 @@ def test_the_readme_example_runs_from_a_temporary_folder(tmp_path):
     assert abs(log["y_true_mm"][-1] - log["y_ref_mm"][-1]) < 0.5
 
 
-def test_the_claims_table_says_what_the_report_says_of_the_push():
-    """The verdict column follows the claims' rule (the mean over the seeds against the bound),
-    as the report and the command line print it: not a wording of its own."""
-    row = next(ln for ln in README.read_text(encoding="utf-8").splitlines()
-               if ln.startswith("| temporary push"))
-    cells = [c.strip() for c in row.strip("|").split("|")]
-    bound = float(re.fullmatch(r"<= ([0-9.]+) s", cells[1]).group(1))
-    mean = float(re.search(r"mean ([0-9.]+)", cells[2]).group(1))
-    holds = mean <= bound
-    assert cells[3].startswith("yes") == holds, cells[3]
+def _claims_rows():
+    lines = README.read_text(encoding="utf-8").splitlines()
+    start = lines.index(next(ln for ln in lines if ln.startswith("| claim | the paper's own number")))
+    rows = []
+    for ln in lines[start + 2:]:
+        if not ln.startswith("|"):
+            break
+        rows.append([c.strip() for c in ln.strip("|").split("|")])
+    return rows
+
+
+def test_the_claims_table_applies_the_decision_rule_to_its_own_intervals():
+    """Each verdict of the README's claims table is the protocol's rule applied to the interval
+    and the bound printed in its row (an upper bound: holds when the interval lies within it,
+    fails when beyond it; a lower bound such as the PID ratio: the same with the order turned)."""
+    from softtripod.experiments.protocol import decide
+
+    rows = _claims_rows()
+    assert len(rows) == 9
+    for claim, paper, bound_cell, median_cell, within, verdict in rows:
+        assert verdict in ("holds", "fails", "undecided"), claim
+        bound = re.search(r"(<=|>=) ([0-9.]+)(?:/([0-9]+))?", bound_cell)
+        value = float(bound.group(2)) / (float(bound.group(3)) if bound.group(3) else 1.0)
+        interval = re.search(r"\[([0-9.]+|inf), ([0-9.]+|inf)\]", median_cell)
+        if interval is None:                              # "inf (...)": every seed censored
+            low = high = math.inf
+        else:
+            low, high = (float(x) for x in interval.groups())
+        if bound.group(1) == "<=":
+            expected = decide({"n": 10, "low": low, "high": high}, value)
+        else:
+            expected = decide({"n": 10, "low": -high, "high": -low}, -value)
+        assert verdict == expected, (claim, verdict, expected)
+        # the within-bound count agrees in direction with the verdict
+        k = int(within.split("/")[0])
+        assert (verdict != "holds" or k == 10) and (verdict != "fails" or k == 0), claim
 
 
 def test_the_readme_gives_the_quick_run_time_with_and_without_caches():

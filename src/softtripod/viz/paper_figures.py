@@ -41,8 +41,8 @@ class FigureSpec:
 
 
 PAPER_FIGURES = (
-    FigureSpec("fig4", "Fig. 4: stabilisation to a point on the y axis, fairly tuned PID (left) and "
-               "controller (10) (right)", (("step_y", "pid", "PID"), ("step_y", "proposed", "controller (10)"))),
+    FigureSpec("fig4", "Fig. 4: stabilisation to a point on the y axis, the PID tuned like every "
+               "variant (left) and controller (10) (right)", (("step_y", "pid", "PID"), ("step_y", "proposed", "controller (10)"))),
     FigureSpec("fig5", "Fig. 5: stabilisation to a point in zone 1 via controller (10)",
                (("zone1", "proposed", "zone 1"),)),
     FigureSpec("fig6", "Fig. 6: stabilisation to a point in zone 2 via controller (10)",
