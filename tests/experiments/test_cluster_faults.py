@@ -128,7 +128,8 @@ def _one_line_error(stderr, *words):
 @pytest.mark.timeout(400)
 def test_scheduler_then_worker_killed_mid_sweep_runs_are_not_run_and_resume(tmp_path, plan_writer,
                                                                             cluster):
-    study = write_study(tmp_path, plan_writer, duration=0.8, seeds=(1, 2, 3))
+    # runs long enough (about 0.1 s each) that a kill lands while some are still to come
+    study = write_study(tmp_path, plan_writer, duration=6.0, seeds=(1, 2, 3))
     out = tmp_path / "out"
     total = 8 * 3 * 2
     planned = {r.run_id for r in plan_runs(load_study(study), {"paper": "paper"})}

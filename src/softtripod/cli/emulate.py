@@ -179,7 +179,8 @@ def run(args: argparse.Namespace) -> int:
                              natnet_address=args.address, command_port=args.command_port,
                              data_port=args.data_port, rate_hz=args.rate_hz, version=version,
                              latency_s=args.latency_s, dt_s=dt,
-                             multicast_group=None if args.unicast else args.multicast)
+                             multicast_group=None if args.unicast else args.multicast,
+                             exposure_stamps=bool(args.kit))
     try:
         emulated.start()
     except PortInUseError as exc:

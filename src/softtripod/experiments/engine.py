@@ -394,16 +394,21 @@ class Engine:
                     raise
                 self.lost = f"lost the connection to the Dask scheduler at {self.address}"
                 raise EngineError(self.lost) from None
-            problem = self._health()
-            if problem is None:
-                unhealthy_since = None
-                continue
-            now = time.monotonic()
-            unhealthy_since = now if unhealthy_since is None else unhealthy_since
-            if problem.startswith("lost") or now - unhealthy_since >= timeout:
-                self.lost = problem if problem.startswith("lost") else (
-                    f"{problem} (none for {timeout:g} s)")
-                raise EngineError(self.lost)
+            unhealthy_since = self._unhealthy_since(unhealthy_since, timeout)
+
+    def _unhealthy_since(self, since: float | None, timeout: float) -> float | None:
+        """None while the cluster is healthy, else the monotonic time it became unhealthy (``since``
+        if it already was); raises EngineError once it is lost or has been unhealthy ``timeout`` s."""
+        problem = self._health()
+        if problem is None:
+            return None
+        now = time.monotonic()
+        since = now if since is None else since
+        if problem.startswith("lost") or now - since >= timeout:
+            self.lost = problem if problem.startswith("lost") else (
+                f"{problem} (none for {timeout:g} s)")
+            raise EngineError(self.lost)
+        return since
 
     # ---- running ----------------------------------------------------------------------------
     def submit(self, fn: Callable, *args):
@@ -507,8 +512,9 @@ class Engine:
                         return
                     except Exception as exc:  # noqa: BLE001 - recorded, the study goes on
                         if _is_engine_fault(exc):
-                            result = TaskResult(i, error=f"not run: the engine lost it "
-                                                         f"({describe_failure(exc)})", lost=True)
+                            why = " ".join(describe_failure(exc).split())   # one line
+                            result = TaskResult(i, error=f"not run: the engine at {self.address} "
+                                                         f"lost it ({why})", lost=True)
                         else:
                             result = TaskResult(i, error=describe_failure(exc), exception=exc)
                     future.release()
@@ -540,16 +546,7 @@ class Engine:
                 return future.result(timeout=_POLL_S)
             except TimeoutError:
                 pass
-            problem = self._health()
-            if problem is None:
-                unhealthy_since = None
-                continue
-            now = time.monotonic()
-            unhealthy_since = now if unhealthy_since is None else unhealthy_since
-            if problem.startswith("lost") or now - unhealthy_since >= timeout:
-                self.lost = problem if problem.startswith("lost") else (
-                    f"{problem} (none for {timeout:g} s)")
-                raise EngineError(self.lost)
+            unhealthy_since = self._unhealthy_since(unhealthy_since, timeout)
 
 
 @contextlib.contextmanager

@@ -106,14 +106,21 @@ class EmulatedRobot:
     wiring : three signed ints
         Board channel i drives arm |wiring[i]|, reversed when negative (default (1, 2, 3):
         wired right); emulates a miswired kit (:func:`softtripod.hardware.kit.rewire_board`).
+    exposure_stamps : bool
+        Stamp each frame with the time its markers show (the end of the plant step they come
+        from) instead of the frame's own sample time. Honest timing for a synthetic kit that a
+        calibration fits (``emulate --kit``), but frames then fall on the plant's step grid (two
+        may show the same markers); off by default, where frames keep the capture's own period.
     """
 
     def __init__(self, plant, servo: ServoDriverConfig | None = None, serial_endpoint="pty",
                  natnet_address: str = "127.0.0.1", command_port: int = 1510, data_port: int = 1511,
                  rate_hz: float = 120.0, version=(4, 1), latency_s: float = 0.0,
                  servo_model=None, dt_s: float = 0.001, transform=None,
-                 multicast_group: str | None = None, wiring=(1, 2, 3)):
+                 multicast_group: str | None = None, wiring=(1, 2, 3),
+                 exposure_stamps: bool = False):
         self.plant = plant
+        self.exposure_stamps = bool(exposure_stamps)
         self.wiring = tuple(int(c) for c in wiring)
         self.servo = servo
         self.serial_endpoint = serial_endpoint
@@ -176,7 +183,8 @@ class EmulatedRobot:
                                            data_port=self.data_port, version=tuple(self.version),
                                            latency_s=self.latency_s, transform=self.transform,
                                            multicast_group=self.multicast_group,
-                                           exposure_source=self.robot.markers_time)
+                                           exposure_source=(self.robot.markers_time
+                                                            if self.exposure_stamps else None))
         self.robot.start()
         try:
             self.board.start()
