@@ -30,6 +30,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .kernels import _inv_transpose
+
 __all__: list[str] = []
 
 
@@ -42,22 +44,9 @@ def _element_volume_gradients(x, tets, grads, vol0, e, F, Finv_t, h):
             for i in range(4):
                 s += x[tets[e, i], a] * grads[e, i, b]
             F[a, b] = s
-    c00 = F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1]
-    c01 = F[1, 2] * F[2, 0] - F[1, 0] * F[2, 2]
-    c02 = F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]
-    det = F[0, 0] * c00 + F[0, 1] * c01 + F[0, 2] * c02
+    det = _inv_transpose(F, Finv_t)
     if not det > 0.0:
         return det
-    inv = 1.0 / det
-    Finv_t[0, 0] = c00 * inv
-    Finv_t[0, 1] = c01 * inv
-    Finv_t[0, 2] = c02 * inv
-    Finv_t[1, 0] = (F[0, 2] * F[2, 1] - F[0, 1] * F[2, 2]) * inv
-    Finv_t[1, 1] = (F[0, 0] * F[2, 2] - F[0, 2] * F[2, 0]) * inv
-    Finv_t[1, 2] = (F[0, 1] * F[2, 0] - F[0, 0] * F[2, 1]) * inv
-    Finv_t[2, 0] = (F[0, 1] * F[1, 2] - F[0, 2] * F[1, 1]) * inv
-    Finv_t[2, 1] = (F[0, 2] * F[1, 0] - F[0, 0] * F[1, 2]) * inv
-    Finv_t[2, 2] = (F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]) * inv
     for i in range(4):
         for a in range(3):
             h[i, a] = (Finv_t[a, 0] * grads[e, i, 0] + Finv_t[a, 1] * grads[e, i, 1]
