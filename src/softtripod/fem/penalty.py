@@ -89,6 +89,19 @@ def _penetration(p, o, A, lo, hi, b, local, n, spheres):
     return -best
 
 
+@njit(cache=True, inline="always")
+def _tangential_slip(local, start_local, i, b, axes, n):
+    """World slip of point i on box b since the step's start, its normal part removed, mm."""
+    s0 = local[0] - start_local[i, b, 0]
+    s1 = local[1] - start_local[i, b, 1]
+    s2 = local[2] - start_local[i, b, 2]
+    w0 = axes[b, 0, 0] * s0 + axes[b, 0, 1] * s1 + axes[b, 0, 2] * s2
+    w1 = axes[b, 1, 0] * s0 + axes[b, 1, 1] * s1 + axes[b, 1, 2] * s2
+    w2 = axes[b, 2, 0] * s0 + axes[b, 2, 1] * s1 + axes[b, 2, 2] * s2
+    sn = w0 * n[0] + w1 * n[1] + w2 * n[2]
+    return w0 - sn * n[0], w1 - sn * n[1], w2 - sn * n[2]
+
+
 @njit(cache=True)
 def contact_forces(x, pnodes, pweights, origins, axes, lo, hi, spheres, k, mu_f, friction,
                    start_local, slip_eps, out, reaction):
@@ -121,18 +134,7 @@ def contact_forces(x, pnodes, pweights, origins, axes, lo, hi, spheres, k, mu_f,
             for a in range(3):
                 f[a] = fn * n[a]
             if friction:
-                # slip in the box's frame since the start of the step, along the face
-                s0 = local[0] - start_local[i, b, 0]
-                s1 = local[1] - start_local[i, b, 1]
-                s2 = local[2] - start_local[i, b, 2]
-                # the world slip A s, minus its normal part
-                w0 = axes[b, 0, 0] * s0 + axes[b, 0, 1] * s1 + axes[b, 0, 2] * s2
-                w1 = axes[b, 1, 0] * s0 + axes[b, 1, 1] * s1 + axes[b, 1, 2] * s2
-                w2 = axes[b, 2, 0] * s0 + axes[b, 2, 1] * s1 + axes[b, 2, 2] * s2
-                sn = w0 * n[0] + w1 * n[1] + w2 * n[2]
-                w0 -= sn * n[0]
-                w1 -= sn * n[1]
-                w2 -= sn * n[2]
+                w0, w1, w2 = _tangential_slip(local, start_local, i, b, axes, n)
                 scale = mu_f * fn / np.sqrt(w0 * w0 + w1 * w1 + w2 * w2 + slip_eps * slip_eps)
                 f[0] -= scale * w0
                 f[1] -= scale * w1
@@ -173,16 +175,7 @@ def contact_tangent(x, pnodes, pweights, origins, axes, lo, hi, spheres, k, mu_f
             fn, _, kn = _penalty(g, k)
             ct = 0.0
             if friction:
-                s0 = local[0] - start_local[i, b, 0]
-                s1 = local[1] - start_local[i, b, 1]
-                s2 = local[2] - start_local[i, b, 2]
-                w0 = axes[b, 0, 0] * s0 + axes[b, 0, 1] * s1 + axes[b, 0, 2] * s2
-                w1 = axes[b, 1, 0] * s0 + axes[b, 1, 1] * s1 + axes[b, 1, 2] * s2
-                w2 = axes[b, 2, 0] * s0 + axes[b, 2, 1] * s1 + axes[b, 2, 2] * s2
-                sn = w0 * n[0] + w1 * n[1] + w2 * n[2]
-                w0 -= sn * n[0]
-                w1 -= sn * n[1]
-                w2 -= sn * n[2]
+                w0, w1, w2 = _tangential_slip(local, start_local, i, b, axes, n)
                 r2 = w0 * w0 + w1 * w1 + w2 * w2 + slip_eps * slip_eps
                 ct = mu_f * fn / np.sqrt(r2)
                 ws[0] = w0
