@@ -799,6 +799,20 @@ def scatter_add(values, slots, data):
             data[s] += flat_v[k]
 
 
+@njit(cache=True, inline="always")
+def csr_position(indptr, indices, row, col):
+    """Position of (row, col) in CSR storage whose columns are sorted within a row (bisection)."""
+    lo = indptr[row]
+    hi = indptr[row + 1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if indices[mid] < col:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
 @njit(cache=True)
 def csr_slots(local_dofs, indptr, indices, slots):
     """Position in CSR storage of every element entry (dof r, dof c), -1 where a dof is dropped.
@@ -814,15 +828,7 @@ def csr_slots(local_dofs, indptr, indices, slots):
                 if row < 0 or col < 0:
                     slots[e, r, c] = -1
                     continue
-                lo = indptr[row]
-                hi = indptr[row + 1]
-                while lo < hi:
-                    mid = (lo + hi) // 2
-                    if indices[mid] < col:
-                        lo = mid + 1
-                    else:
-                        hi = mid
-                slots[e, r, c] = lo
+                slots[e, r, c] = csr_position(indptr, indices, row, col)
 
 
 @njit(cache=True)

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kernels import _inv_transpose
+from .kernels import _inv_transpose, csr_position
 
 __all__: list[str] = []
 
@@ -209,12 +209,4 @@ def pair_slot_table(patch_ptr, patch_nodes, pair_ptr, local, indptr, indices, ou
                         if row < 0 or col < 0:
                             out[k] = -1
                             continue
-                        lo = indptr[row]
-                        hi = indptr[row + 1]
-                        while lo < hi:
-                            mid = (lo + hi) // 2
-                            if indices[mid] < col:
-                                lo = mid + 1
-                            else:
-                                hi = mid
-                        out[k] = lo
+                        out[k] = csr_position(indptr, indices, row, col)

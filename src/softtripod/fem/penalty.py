@@ -37,6 +37,7 @@ from numba import njit
 
 from .._validation import check_nonnegative, check_positive
 from ..errors import ShapeError
+from .kernels import csr_position
 
 __all__ = ["PenaltyContact", "TripodContact", "DEFAULT_SLIP_VELOCITY_MM_S"]
 
@@ -235,15 +236,7 @@ def point_slot_table(pnodes, pweights, local, indptr, indices, out):
                         col = local[3 * pnodes[i, j2] + c]
                         if row < 0 or col < 0:
                             continue
-                        lo = indptr[row]
-                        hi = indptr[row + 1]
-                        while lo < hi:
-                            mid = (lo + hi) // 2
-                            if indices[mid] < col:
-                                lo = mid + 1
-                            else:
-                                hi = mid
-                        out[i, j1, j2, a, c] = lo
+                        out[i, j1, j2, a, c] = csr_position(indptr, indices, row, col)
 
 
 class PenaltyContact:
